@@ -1,0 +1,18 @@
+"""curling: exact, fast strong-lens modelling of galaxy clusters.
+
+The public names::
+
+    from curling import Cosmology, MassModel, DPIE, Members, Shear, NFW
+"""
+__version__ = "0.1.0"
+
+from .cosmology import Cosmology
+from .mass import (DPIE, NFW, MassModel, Members, Shear, axis_ratio_from_ellipticity,
+                   ellipticity_from_axis_ratio, ellipticity_from_one_minus_q)
+from . import clusters
+
+__all__ = [
+    "Cosmology", "MassModel", "DPIE", "Members", "Shear", "NFW",
+    "ellipticity_from_axis_ratio", "axis_ratio_from_ellipticity", "ellipticity_from_one_minus_q",
+    "clusters", "__version__",
+]

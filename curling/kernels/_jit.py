@@ -1,0 +1,14 @@
+"""The one place where curling spells its Numba options.
+
+Kernels are compiled with ``cache=True`` so that a new process loads them from disk instead of
+recompiling; ``fastmath`` stays off (the profiles have removable singularities that fast-math
+reassociation can turn into NaN).
+"""
+from numba import njit
+
+#: scalar helpers and serial kernels
+jit = njit(cache=True, fastmath=False, nogil=True)
+#: array drivers with a big outer loop (``numba.prange``)
+pjit = njit(cache=True, fastmath=False, nogil=True, parallel=True)
+#: tiny helpers inlined into their callers
+ijit = njit(cache=True, fastmath=False, nogil=True, inline="always")

@@ -1,0 +1,149 @@
+"""Numba kernels of the NFW profile, elliptical in the potential (D_ls/D_s = 1).
+
+Circular NFW lensing (Bartelmann 1996; Wright & Brainerd 2000; Golse & Kneib 2002), with
+``X = R / r_s`` and ``t = 1 - X^2``::
+
+    A(X)     = arccosh(1/X)/sqrt(t)  (X < 1),  arccos(1/X)/sqrt(-t)  (X > 1)
+             = sum_n t^n/(2n+1)      (|t| small: one series on both sides of X = 1)
+    psi(R)   = 2 kappa_s r_s^2 [ln^2(X/2) - t A^2]
+    alpha(R) = 4 kappa_s r_s [ln(X/2) + A] / X
+    kappa(R) = 2 kappa_s (1 - A)/(X^2 - 1)    = 2 kappa_s sum_n t^n/(2n+3) near X = 1
+
+Ellipticity is put in the potential (Golse & Kneib 2002): ``psi(x', y') = psi_circ(R_e)``,
+``R_e^2 = (1 - ep) x'^2 + (1 + ep) y'^2``, x' along the major axis of the potential. The convergence
+of such a model is elliptical only for small ep (contours become peanut-shaped above ep ~ 0.25).
+Struct of arrays: ``x0, y0, cos_t, sin_t, ep, rs, ks``.
+"""
+import math
+
+from numba import prange
+
+from ._jit import ijit, pjit
+
+_SERIES = 0.05  # |t| below which the series are used (8 terms: error < 0.05^8 / 17 ~ 2e-12)
+
+
+@ijit
+def _a_fun(X):
+    t = 1.0 - X * X
+    if abs(t) < _SERIES:
+        s = 0.0
+        tn = 1.0
+        for n in range(12):
+            s += tn / (2 * n + 1)
+            tn *= t
+        return s
+    if X < 1.0:
+        st = math.sqrt(t)
+        return math.atanh(st) / st
+    st = math.sqrt(-t)
+    return math.atan(st) / st
+
+
+@ijit
+def _kappa_fun(X):
+    """(1 - A)/(X^2 - 1) (kappa / (2 kappa_s))."""
+    t = 1.0 - X * X
+    if abs(t) < _SERIES:
+        s = 0.0
+        tn = 1.0
+        for n in range(12):
+            s += tn / (2 * n + 3)
+            tn *= t
+        return s
+    return (1.0 - _a_fun(X)) / (X * X - 1.0)
+
+
+@ijit
+def _radial(R, rs, ks):
+    """psi'(R), psi''(R) of the circular NFW (arcsec, dimensionless)."""
+    X = R / rs
+    A = _a_fun(X)
+    d1 = 4.0 * ks * rs * (math.log(0.5 * X) + A) / X
+    kap = 2.0 * ks * _kappa_fun(X)
+    return d1, 2.0 * kap - d1 / R
+
+
+@ijit
+def _rot_in(dx, dy, ct, st):
+    return ct * dx + st * dy, -st * dx + ct * dy
+
+
+@pjit
+def deflection_nfw(x, y, x0, y0, cos_t, sin_t, ep, rs, ks, ax, ay):
+    """Add the deflection (arcsec) of pseudo-elliptical NFW lenses at (x, y) (arcsec)."""
+    n = x.size
+    for j in range(x0.size):
+        ct = cos_t[j]
+        st = sin_t[j]
+        cx = 1.0 - ep[j]
+        cy = 1.0 + ep[j]
+        for i in prange(n):
+            xp, yp = _rot_in(x[i] - x0[j], y[i] - y0[j], ct, st)
+            re = math.sqrt(cx * xp * xp + cy * yp * yp)
+            if re == 0.0:
+                continue
+            X = re / rs[j]
+            d1 = 4.0 * ks[j] * rs[j] * (math.log(0.5 * X) + _a_fun(X)) / X
+            fx = d1 * cx * xp / re
+            fy = d1 * cy * yp / re
+            ax[i] += ct * fx - st * fy
+            ay[i] += st * fx + ct * fy
+
+
+@pjit
+def hessian_nfw(x, y, x0, y0, cos_t, sin_t, ep, rs, ks, hxx, hxy, hyy):
+    """Add the Hessian of pseudo-elliptical NFW lenses (0 at an exact centre)."""
+    n = x.size
+    for j in range(x0.size):
+        ct = cos_t[j]
+        st = sin_t[j]
+        cx = 1.0 - ep[j]
+        cy = 1.0 + ep[j]
+        for i in prange(n):
+            xp, yp = _rot_in(x[i] - x0[j], y[i] - y0[j], ct, st)
+            re = math.sqrt(cx * xp * xp + cy * yp * yp)
+            if re == 0.0:
+                continue
+            d1, d2 = _radial(re, rs[j], ks[j])
+            u = cx * xp / re
+            v = cy * yp / re
+            g = d1 / re
+            lxx = d2 * u * u + g * (cx - u * u)
+            lyy = d2 * v * v + g * (cy - v * v)
+            lxy = (d2 - g) * u * v
+            hxx[i] += ct * ct * lxx - 2.0 * ct * st * lxy + st * st * lyy
+            hyy[i] += st * st * lxx + 2.0 * ct * st * lxy + ct * ct * lyy
+            hxy[i] += ct * st * (lxx - lyy) + (ct * ct - st * st) * lxy
+
+
+@pjit
+def potential_nfw(x, y, x0, y0, cos_t, sin_t, ep, rs, ks, out):
+    """Add the potential (arcsec^2, up to a constant) of pseudo-elliptical NFW lenses."""
+    n = x.size
+    for j in range(x0.size):
+        ct = cos_t[j]
+        st = sin_t[j]
+        cx = 1.0 - ep[j]
+        cy = 1.0 + ep[j]
+        for i in prange(n):
+            xp, yp = _rot_in(x[i] - x0[j], y[i] - y0[j], ct, st)
+            re = math.sqrt(cx * xp * xp + cy * yp * yp)
+            if re == 0.0:
+                continue
+            X = re / rs[j]
+            A = _a_fun(X)
+            lg = math.log(0.5 * X)
+            out[i] += 2.0 * ks[j] * rs[j] * rs[j] * (lg * lg - (1.0 - X * X) * A * A)
+
+
+@pjit
+def convergence_nfw(x, y, x0, y0, cos_t, sin_t, ep, rs, ks, out):
+    """Add the convergence of pseudo-elliptical NFW lenses (half the Hessian trace)."""
+    n = x.size
+    hxx = out * 0.0
+    hxy = out * 0.0
+    hyy = out * 0.0
+    hessian_nfw(x, y, x0, y0, cos_t, sin_t, ep, rs, ks, hxx, hxy, hyy)
+    for i in prange(n):
+        out[i] += 0.5 * (hxx[i] + hyy[i])

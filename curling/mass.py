@@ -1,0 +1,777 @@
+"""Mass components in Lenstool's conventions and the :class:`MassModel` that sums them.
+
+A component is an immutable declaration (a frozen dataclass) with named parameters; a
+:class:`MassModel` packs its components, per profile kind, into one struct of arrays and evaluates
+each kind with one Numba kernel (``curling.kernels``). Every kernel works at ``D_ls/D_s = 1``; the
+model multiplies by the distance ratio of the source (single lens plane), so a new cosmology changes
+one number and never the packed arrays.
+
+Units: positions in arcsec in Lenstool's frame (x grows to the West), angles in degrees
+counter-clockwise from +x, velocity dispersions in km/s, radii in arcsec or as astropy ``kpc``
+quantities (converted with the angular-diameter distance of the lens in the model's fiducial
+cosmology, once). See SPEC 1-2 and ``docs/conventions.md``.
+"""
+from __future__ import annotations
+
+import dataclasses
+import math
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .cosmology import Cosmology
+from .kernels import dpie as _kdpie
+from .kernels import nfw as _knfw
+from .kernels import shear as _kshear
+
+__all__ = [
+    "DPIE", "Members", "Shear", "NFW", "MassModel", "Component",
+    "ellipticity_from_axis_ratio", "axis_ratio_from_ellipticity", "ellipticity_from_one_minus_q",
+    "b0_arcsec", "scaling_relation", "PROFILES",
+]
+
+#: speed of light, km/s
+C_KMS = 299792.458
+#: arcsec per radian
+ARCSEC_PER_RAD = 180.0 * 3600.0 / math.pi
+
+
+# ------------------------------------------------------------------------------------------
+# conversions
+# ------------------------------------------------------------------------------------------
+def ellipticity_from_axis_ratio(q):
+    """Lenstool ``ellipticite`` ``e = (1 - q^2)/(1 + q^2)`` from the axis ratio ``q = b/a``.
+
+    Parameters
+    ----------
+    q : float or array, dimensionless in (0, 1]
+        Axis ratio of the isodensity contours (minor / major).
+    """
+    q = np.asarray(q, dtype=float)
+    if np.any(~np.isfinite(q)) or np.any(q <= 0) or np.any(q > 1):
+        raise ValueError(f"axis ratio q must be in (0, 1], got {q}")
+    out = (1.0 - q * q) / (1.0 + q * q)
+    return float(out) if out.ndim == 0 else out
+
+
+def axis_ratio_from_ellipticity(e):
+    """Axis ratio ``q = b/a = sqrt((1 - e)/(1 + e))`` from Lenstool's ``ellipticite`` e in [0, 1)."""
+    e = np.asarray(e, dtype=float)
+    if np.any(~np.isfinite(e)) or np.any(e < 0) or np.any(e >= 1):
+        raise ValueError(f"ellipticity e must be in [0, 1), got {e}")
+    out = np.sqrt((1.0 - e) / (1.0 + e))
+    return float(out) if out.ndim == 0 else out
+
+
+def ellipticity_from_one_minus_q(e_table):
+    """Lenstool ``ellipticite`` from the ``1 - b/a`` of the paper's Table 1 (SPEC 2.1).
+
+    Example: 0.59 -> q = 0.41 -> e = 0.712182.
+    """
+    e_table = np.asarray(e_table, dtype=float)
+    if np.any(~np.isfinite(e_table)) or np.any(e_table < 0) or np.any(e_table >= 1):
+        raise ValueError(f"1 - b/a must be in [0, 1), got {e_table}")
+    q = 1.0 - e_table
+    out = (1.0 - q * q) / (1.0 + q * q)
+    return float(out) if out.ndim == 0 else out
+
+
+def kk_eps(e):
+    """Kassiola-Kovner ``eps = (1 - sqrt(1 - e^2))/e`` (Lenstool ``epot``), computed without
+    cancellation as ``e / (1 + sqrt(1 - e^2))`` (0 at e = 0)."""
+    e = np.asarray(e, dtype=float)
+    return e / (1.0 + np.sqrt((1.0 - e) * (1.0 + e)))
+
+
+def b0_arcsec(sigma):
+    """dPIE strength ``b0 = 6 pi sigma^2 / c^2`` in arcsec for D_ls/D_s = 1.
+
+    Parameters
+    ----------
+    sigma : float or array, km/s
+        Lenstool's fiducial velocity dispersion ``v_disp``.
+    """
+    return 6.0 * math.pi * (np.asarray(sigma, dtype=float) / C_KMS) ** 2 * ARCSEC_PER_RAD
+
+
+def scaling_relation(mag, m_ref, sigma_ref, r_core_ref, r_cut_ref, alpha=4.0, beta=4.0):
+    """Member parameters from their magnitudes (paper Eq. 2, SPEC 2.2).
+
+    ``sigma = sigma_ref 10^(0.4 (m_ref - m)/alpha)``, ``r_core = r_core_ref 10^(0.2 (m_ref - m))``,
+    ``r_cut = r_cut_ref 10^(0.8 (m_ref - m)/beta)``.
+
+    Parameters
+    ----------
+    mag : array, mag
+    m_ref : float, mag
+    sigma_ref : float, km/s
+    r_core_ref, r_cut_ref : float, any length/angle unit (returned in the same unit)
+    alpha, beta : float, dimensionless slopes (Lenstool's ``vdslope`` and ``slope``-like 4)
+
+    Returns
+    -------
+    sigma, r_core, r_cut : arrays
+    """
+    dm = m_ref - np.asarray(mag, dtype=float)
+    return (sigma_ref * 10.0 ** (0.4 * dm / alpha),
+            r_core_ref * 10.0 ** (0.4 * dm / 2.0),
+            r_cut_ref * 10.0 ** (0.4 * 2.0 * dm / beta))
+
+
+# ------------------------------------------------------------------------------------------
+# validation helpers
+# ------------------------------------------------------------------------------------------
+def _finite(name, value, owner):
+    try:
+        v = float(value)
+    except (TypeError, ValueError):
+        raise TypeError(f"{owner}: {name} must be a real number, got {value!r}") from None
+    if not math.isfinite(v):
+        raise ValueError(f"{owner}: {name} must be finite, got {v}")
+    return v
+
+
+def _radius(name, value, owner, allow_inf=False):
+    """Split a radius into (float value, unit) with unit 'arcsec' or 'kpc'."""
+    unit = "arcsec"
+    if hasattr(value, "unit"):
+        from astropy import units as u
+        if value.unit.is_equivalent(u.kpc):
+            value, unit = value.to_value(u.kpc), "kpc"
+        elif value.unit.is_equivalent(u.arcsec):
+            value = value.to_value(u.arcsec)
+        else:
+            raise ValueError(f"{owner}: {name} must be a length (kpc) or an angle (arcsec), "
+                             f"got unit {value.unit}")
+    try:
+        v = float(value)
+    except (TypeError, ValueError):
+        raise TypeError(f"{owner}: {name} must be a real number or a Quantity, got {value!r}") from None
+    if math.isnan(v) or (math.isinf(v) and not (allow_inf and v > 0)):
+        raise ValueError(f"{owner}: {name} must be finite{' or +inf' if allow_inf else ''}, got {v}")
+    if v < 0:
+        raise ValueError(f"{owner}: {name} must be >= 0, got {v}")
+    return v, unit
+
+
+# ------------------------------------------------------------------------------------------
+# components
+# ------------------------------------------------------------------------------------------
+class Component:
+    """Base of every mass component: a named, immutable declaration.
+
+    Subclasses declare ``kind`` (the kernel family in :data:`PROFILES`), ``param_names`` (the
+    sampleable scalar parameters) and ``_pack(arcsec_per_kpc)`` returning the struct-of-arrays rows
+    of their kernel.
+    """
+
+    kind: str = ""
+    param_names: tuple = ()
+
+    def replace(self, **changes):
+        """A copy with some parameters changed (radii keep their unit unless a Quantity is given)."""
+        unknown = set(changes) - set(f.name for f in dataclasses.fields(self))
+        if unknown:
+            raise ValueError(f"{type(self).__name__} {self.name!r}: unknown parameter(s) "
+                             f"{sorted(unknown)}; allowed: {list(self.param_names)}")
+        return dataclasses.replace(self, **changes)
+
+    @property
+    def params(self):
+        """Dict of the sampleable parameters ``{name: float}`` in their declared units."""
+        return {p: getattr(self, p) for p in self.param_names}
+
+
+@dataclass(frozen=True)
+class DPIE(Component):
+    """A dual pseudo-isothermal elliptical mass distribution (Lenstool ``profil 81``).
+
+    Parameters
+    ----------
+    name : str
+        Component name; parameter names are ``"<name>.<param>"``.
+    x, y : float, arcsec
+        Centre in Lenstool's frame (x to the West).
+    e : float, dimensionless in [0, 1)
+        Lenstool ``ellipticite`` ``(A^2 - B^2)/(A^2 + B^2)`` of the isodensity contours. Use
+        :meth:`from_axis_ratio` or :func:`ellipticity_from_one_minus_q` for other definitions.
+    theta : float, degrees
+        Position angle of the major axis, counter-clockwise from +x (Lenstool ``angle_pos``).
+    r_core, r_cut : float (arcsec) or astropy Quantity (kpc or angle)
+        Core and cut radii, ``0 <= r_core < r_cut``; ``r_cut = inf`` is the untruncated PIEMD and
+        ``r_core = 0`` the singular isothermal ellipsoid.
+    sigma : float, km/s
+        Lenstool's fiducial velocity dispersion (``b0 = 6 pi sigma^2/c^2``).
+    """
+
+    name: str
+    x: float
+    y: float
+    e: float
+    theta: float
+    r_core: object
+    r_cut: object
+    sigma: float
+    units: tuple = field(default=(), repr=False)
+
+    kind = "dpie"
+    param_names = ("x", "y", "e", "theta", "r_core", "r_cut", "sigma")
+
+    def __post_init__(self):
+        own = f"DPIE {self.name!r}"
+        if not isinstance(self.name, str) or not self.name or "." in self.name:
+            raise ValueError(f"DPIE: name must be a non-empty string without '.', got {self.name!r}")
+        for p in ("x", "y", "theta", "sigma", "e"):
+            object.__setattr__(self, p, _finite(p, getattr(self, p), own))
+        if not 0.0 <= self.e < 1.0:
+            raise ValueError(f"{own}: e (Lenstool ellipticite) must be in [0, 1), got {self.e}")
+        if self.sigma < 0:
+            raise ValueError(f"{own}: sigma must be >= 0 km/s, got {self.sigma}")
+        units = dict(self.units)
+        rc, uc = _radius("r_core", self.r_core, own)
+        rt, ut = _radius("r_cut", self.r_cut, own, allow_inf=True)
+        uc = units.get("r_core", uc) if not hasattr(self.r_core, "unit") else uc
+        ut = units.get("r_cut", ut) if not hasattr(self.r_cut, "unit") else ut
+        object.__setattr__(self, "r_core", rc)
+        object.__setattr__(self, "r_cut", rt)
+        object.__setattr__(self, "units", (("r_core", uc), ("r_cut", ut)))
+        if uc == ut and not rc < rt:
+            raise ValueError(f"{own}: r_core must be < r_cut, got r_core={rc} {uc}, r_cut={rt} {ut}")
+
+    @classmethod
+    def from_axis_ratio(cls, name, x, y, q, theta, r_core, r_cut, sigma):
+        """Build from the axis ratio ``q = b/a`` (dimensionless, (0, 1]) instead of ``e``."""
+        return cls(name, x, y, ellipticity_from_axis_ratio(q), theta, r_core, r_cut, sigma)
+
+    @classmethod
+    def from_one_minus_q(cls, name, x, y, e_table, theta, r_core, r_cut, sigma):
+        """Build from the paper's Table 1 ellipticity ``1 - b/a``."""
+        return cls(name, x, y, ellipticity_from_one_minus_q(e_table), theta, r_core, r_cut, sigma)
+
+    @classmethod
+    def sie(cls, name, x, y, e, theta, sigma):
+        """Singular isothermal ellipsoid (``r_core = 0``, ``r_cut = inf``)."""
+        return cls(name, x, y, e, theta, 0.0, math.inf, sigma)
+
+    def radii_arcsec(self, arcsec_per_kpc):
+        """(r_core, r_cut) in arcsec, with ``arcsec_per_kpc`` (arcsec/kpc) for kpc radii."""
+        u = dict(self.units)
+        rc = self.r_core * (arcsec_per_kpc if u["r_core"] == "kpc" else 1.0)
+        rt = self.r_cut * (arcsec_per_kpc if u["r_cut"] == "kpc" else 1.0)
+        return rc, rt
+
+    def _pack(self, arcsec_per_kpc):
+        rc, rt = self.radii_arcsec(arcsec_per_kpc)
+        if not rc < rt:
+            raise ValueError(f"DPIE {self.name!r}: r_core must be < r_cut, got {rc:g}\" >= {rt:g}\"")
+        th = math.radians(self.theta)
+        return dict(x0=[self.x], y0=[self.y], cos_t=[math.cos(th)], sin_t=[math.sin(th)],
+                    eps=[float(kk_eps(self.e))], a=[rc], s=[rt], b0=[float(b0_arcsec(self.sigma))])
+
+
+def _column(table, key, owner, required=True):
+    try:
+        col = table[key]
+    except (KeyError, ValueError, IndexError):
+        if required:
+            have = list(table.keys()) if hasattr(table, "keys") else list(getattr(table, "colnames", []))
+            raise ValueError(f"{owner}: the catalogue has no column {key!r}; it has {have}; "
+                             f"required: x, y, mag (optional e, theta)") from None
+        return None
+    return np.asarray(col, dtype=float)
+
+
+@dataclass(frozen=True, eq=False)
+class Members(Component):
+    """Cluster members as circular (or elliptical) dPIEs scaled from their magnitudes (SPEC 2.2).
+
+    Parameters
+    ----------
+    name : str
+    x, y : array, arcsec
+        Positions of the N members.
+    mag : array, mag
+        Magnitudes.
+    m_ref : float, mag
+        Reference magnitude of the scaling relation.
+    sigma_ref : float, km/s
+    r_core_ref, r_cut_ref : float (arcsec) or Quantity (kpc)
+    alpha, beta : float
+        Slopes of the scaling relations for sigma and r_cut (default 4, 4).
+    e, theta : array or None
+        Per-member Lenstool ellipticity and position angle (deg); circular when None.
+    """
+
+    name: str
+    x: np.ndarray
+    y: np.ndarray
+    mag: np.ndarray
+    m_ref: float
+    sigma_ref: float
+    r_core_ref: object
+    r_cut_ref: object
+    alpha: float = 4.0
+    beta: float = 4.0
+    e: np.ndarray | None = None
+    theta: np.ndarray | None = None
+    units: tuple = field(default=(), repr=False)
+
+    kind = "dpie"
+    param_names = ("m_ref", "sigma_ref", "r_core_ref", "r_cut_ref", "alpha", "beta")
+
+    def __post_init__(self):
+        own = f"Members {self.name!r}"
+        if not isinstance(self.name, str) or not self.name or "." in self.name:
+            raise ValueError(f"Members: name must be a non-empty string without '.', got {self.name!r}")
+        arrs = {}
+        for p in ("x", "y", "mag"):
+            a = np.array(getattr(self, p), dtype=float).ravel()
+            if not np.all(np.isfinite(a)):
+                raise ValueError(f"{own}: {p} must be finite, got non-finite value(s) at index "
+                                 f"{np.flatnonzero(~np.isfinite(a))[:5].tolist()}")
+            arrs[p] = a
+        n = arrs["x"].size
+        for p in ("y", "mag"):
+            if arrs[p].size != n:
+                raise ValueError(f"{own}: x, y and mag must have the same length, got "
+                                 f"{n}, {arrs['y'].size}, {arrs['mag'].size}")
+        for p in ("e", "theta"):
+            v = getattr(self, p)
+            if v is not None:
+                a = np.array(v, dtype=float).ravel()
+                if a.size == 1:
+                    a = np.full(n, a[0])
+                if a.size != n or not np.all(np.isfinite(a)):
+                    raise ValueError(f"{own}: {p} must be finite with one value per member ({n})")
+                arrs[p] = a
+        if "e" in arrs and (np.any(arrs["e"] < 0) or np.any(arrs["e"] >= 1)):
+            raise ValueError(f"{own}: e must be in [0, 1), got range [{arrs['e'].min()}, {arrs['e'].max()}]")
+        for k, a in arrs.items():
+            a.setflags(write=False)
+            object.__setattr__(self, k, a)
+        for p in ("m_ref", "sigma_ref", "alpha", "beta"):
+            object.__setattr__(self, p, _finite(p, getattr(self, p), own))
+        if self.sigma_ref < 0:
+            raise ValueError(f"{own}: sigma_ref must be >= 0 km/s, got {self.sigma_ref}")
+        if self.alpha == 0 or self.beta == 0:
+            raise ValueError(f"{own}: alpha and beta must be non-zero, got {self.alpha}, {self.beta}")
+        units = dict(self.units)
+        rc, uc = _radius("r_core_ref", self.r_core_ref, own)
+        rt, ut = _radius("r_cut_ref", self.r_cut_ref, own)
+        uc = units.get("r_core_ref", uc) if not hasattr(self.r_core_ref, "unit") else uc
+        ut = units.get("r_cut_ref", ut) if not hasattr(self.r_cut_ref, "unit") else ut
+        object.__setattr__(self, "r_core_ref", rc)
+        object.__setattr__(self, "r_cut_ref", rt)
+        object.__setattr__(self, "units", (("r_core_ref", uc), ("r_cut_ref", ut)))
+
+    @classmethod
+    def from_table(cls, name, table, m_ref, sigma_ref, r_core_ref, r_cut_ref, alpha=4.0, beta=4.0):
+        """Build from a catalogue (astropy Table, dict of arrays or numpy structured array) with
+        columns ``x``, ``y`` (arcsec), ``mag`` and optional ``e``, ``theta``."""
+        own = f"Members {name!r}"
+        cols = {k: _column(table, k, own) for k in ("x", "y", "mag")}
+        e = _column(table, "e", own, required=False)
+        th = _column(table, "theta", own, required=False)
+        return cls(name, cols["x"], cols["y"], cols["mag"], m_ref, sigma_ref, r_core_ref,
+                   r_cut_ref, alpha, beta, e, th)
+
+    def __len__(self):
+        return self.x.size
+
+    def galaxies(self, arcsec_per_kpc=None):
+        """Per-member (sigma [km/s], r_core, r_cut) from the scaling relation.
+
+        Radii are in arcsec when ``arcsec_per_kpc`` (arcsec/kpc) is given, else in the units of
+        the reference radii.
+        """
+        sig, rc, rt = scaling_relation(self.mag, self.m_ref, self.sigma_ref, self.r_core_ref,
+                                       self.r_cut_ref, self.alpha, self.beta)
+        if arcsec_per_kpc is not None:
+            u = dict(self.units)
+            rc = rc * (arcsec_per_kpc if u["r_core_ref"] == "kpc" else 1.0)
+            rt = rt * (arcsec_per_kpc if u["r_cut_ref"] == "kpc" else 1.0)
+        return sig, rc, rt
+
+    def to_dpies(self):
+        """The members as individual :class:`DPIE` components (for checks and export)."""
+        from astropy import units as u
+        sig, rc, rt = self.galaxies()
+        un = dict(self.units)
+        uc = u.kpc if un["r_core_ref"] == "kpc" else u.arcsec
+        ut = u.kpc if un["r_cut_ref"] == "kpc" else u.arcsec
+        e = self.e if self.e is not None else np.zeros(len(self))
+        th = self.theta if self.theta is not None else np.zeros(len(self))
+        return [DPIE(f"{self.name}{i}", self.x[i], self.y[i], e[i], th[i], rc[i] * uc, rt[i] * ut,
+                     sig[i]) for i in range(len(self))]
+
+    def _pack(self, arcsec_per_kpc):
+        sig, rc, rt = self.galaxies(arcsec_per_kpc)
+        n = len(self)
+        th = np.radians(self.theta) if self.theta is not None else np.zeros(n)
+        eps = kk_eps(self.e) if self.e is not None else np.zeros(n)
+        return dict(x0=self.x, y0=self.y, cos_t=np.cos(th), sin_t=np.sin(th), eps=eps,
+                    a=rc, s=rt, b0=b0_arcsec(sig))
+
+
+@dataclass(frozen=True)
+class Shear(Component):
+    """External shear about the reference point.
+
+    Parameters
+    ----------
+    name : str
+    gamma : float, dimensionless, >= 0
+        Shear strength for D_ls/D_s = 1 (scaled by the distance ratio like every component).
+    theta : float, degrees
+        Direction along which images are stretched, counter-clockwise from +x.
+    """
+
+    name: str
+    gamma: float
+    theta: float
+
+    kind = "shear"
+    param_names = ("gamma", "theta")
+
+    def __post_init__(self):
+        own = f"Shear {self.name!r}"
+        object.__setattr__(self, "gamma", _finite("gamma", self.gamma, own))
+        object.__setattr__(self, "theta", _finite("theta", self.theta, own))
+        if self.gamma < 0:
+            raise ValueError(f"{own}: gamma must be >= 0, got {self.gamma}")
+
+    def _pack(self, arcsec_per_kpc):
+        t = math.radians(2.0 * self.theta)
+        return dict(g1=[self.gamma * math.cos(t)], g2=[self.gamma * math.sin(t)])
+
+
+@dataclass(frozen=True)
+class NFW(Component):
+    """Navarro-Frenk-White halo, elliptical in the potential (Golse & Kneib 2002).
+
+    Parameters
+    ----------
+    name : str
+    x, y : float, arcsec
+    e : float, dimensionless in [0, 1)
+        Ellipticity *of the potential*, ``R_e^2 = (1-e) x'^2 + (1+e) y'^2`` (keep e <~ 0.25 for
+        physical, convex isodensity contours). Not the dPIE ``ellipticite``.
+    theta : float, degrees
+    r_s : float (arcsec) or Quantity (kpc)
+        Scale radius.
+    kappa_s : float
+        ``rho_s r_s / Sigma_crit`` for D_ls/D_s = 1.
+    """
+
+    name: str
+    x: float
+    y: float
+    e: float
+    theta: float
+    r_s: object
+    kappa_s: float
+    units: tuple = field(default=(), repr=False)
+
+    kind = "nfw"
+    param_names = ("x", "y", "e", "theta", "r_s", "kappa_s")
+
+    def __post_init__(self):
+        own = f"NFW {self.name!r}"
+        for p in ("x", "y", "e", "theta", "kappa_s"):
+            object.__setattr__(self, p, _finite(p, getattr(self, p), own))
+        if not 0.0 <= self.e < 1.0:
+            raise ValueError(f"{own}: e must be in [0, 1), got {self.e}")
+        if self.kappa_s < 0:
+            raise ValueError(f"{own}: kappa_s must be >= 0, got {self.kappa_s}")
+        units = dict(self.units)
+        rs, us = _radius("r_s", self.r_s, own)
+        us = units.get("r_s", us) if not hasattr(self.r_s, "unit") else us
+        if rs <= 0:
+            raise ValueError(f"{own}: r_s must be > 0, got {rs}")
+        object.__setattr__(self, "r_s", rs)
+        object.__setattr__(self, "units", (("r_s", us),))
+
+    def _pack(self, arcsec_per_kpc):
+        rs = self.r_s * (arcsec_per_kpc if dict(self.units)["r_s"] == "kpc" else 1.0)
+        th = math.radians(self.theta)
+        return dict(x0=[self.x], y0=[self.y], cos_t=[math.cos(th)], sin_t=[math.sin(th)],
+                    ep=[self.e], rs=[rs], ks=[self.kappa_s])
+
+
+# ------------------------------------------------------------------------------------------
+# the profile registry: data, not if/elif
+# ------------------------------------------------------------------------------------------
+@dataclass(frozen=True)
+class Profile:
+    """Kernels of one profile kind and the names of its struct-of-arrays fields."""
+
+    fields: tuple
+    deflection: object
+    hessian: object
+    potential: object
+    convergence: object
+
+
+PROFILES = {
+    "dpie": Profile(_kdpie.PACK_FIELDS, _kdpie.deflection_dpie, _kdpie.hessian_dpie,
+                    _kdpie.potential_dpie, _kdpie.convergence_dpie),
+    "shear": Profile(("g1", "g2"), _kshear.deflection_shear, _kshear.hessian_shear,
+                     _kshear.potential_shear, _kshear.convergence_shear),
+    "nfw": Profile(("x0", "y0", "cos_t", "sin_t", "ep", "rs", "ks"), _knfw.deflection_nfw,
+                   _knfw.hessian_nfw, _knfw.potential_nfw, _knfw.convergence_nfw),
+}
+
+
+def _points(x, y):
+    """Validate and flatten coordinates: returns (x1d, y1d, shape)."""
+    xa = np.asarray(x, dtype=float)
+    ya = np.asarray(y, dtype=float)
+    if xa.shape != ya.shape:
+        raise ValueError(f"x and y must have the same shape, got {xa.shape} and {ya.shape}")
+    if not (np.isfinite(xa).all() and np.isfinite(ya).all()):
+        bad = np.flatnonzero(~(np.isfinite(xa) & np.isfinite(ya)).ravel())
+        raise ValueError(f"x and y must be finite (arcsec); non-finite at flat index {bad[:5].tolist()}")
+    return np.ascontiguousarray(xa.ravel()), np.ascontiguousarray(ya.ravel()), xa.shape
+
+
+class MassModel:
+    """A single-plane lens: the sum of mass components at redshift ``z_lens``.
+
+    Parameters
+    ----------
+    components : sequence of Component
+        Mass components with unique names.
+    z_lens : float
+        Lens redshift (> 0).
+    cosmology : Cosmology, optional
+        Fiducial cosmology (default flat Omega_m = 0.3, w = -1, h = 0.7). It converts kpc radii to
+        arcsec once (``D_A(z_lens)``) and gives the default distance ratios.
+
+    Notes
+    -----
+    Every quantity is evaluated as ``D_ls/D_s * (kernel at D_ls/D_s = 1)``. Pass ``cosmology=`` to
+    an evaluation to change only that ratio (a sampled Omega_m, w), never the radii conversion.
+    """
+
+    def __init__(self, components, z_lens, cosmology=None):
+        comps = tuple(components)
+        for c in comps:
+            if not isinstance(c, Component):
+                raise TypeError(f"components must be curling mass components, got {type(c).__name__}")
+        names = [c.name for c in comps]
+        dup = sorted(set(n for n in names if names.count(n) > 1))
+        if dup:
+            raise ValueError(f"component names must be unique, repeated: {dup}")
+        z_lens = _finite("z_lens", z_lens, "MassModel")
+        if z_lens <= 0:
+            raise ValueError(f"MassModel: z_lens must be > 0, got {z_lens}")
+        if cosmology is None:
+            cosmology = Cosmology()
+        if not isinstance(cosmology, Cosmology):
+            raise TypeError(f"cosmology must be a curling.Cosmology, got {type(cosmology).__name__}")
+        self.components = comps
+        self.z_lens = z_lens
+        self.cosmology = cosmology
+        #: arcsec per kpc at the lens in the fiducial cosmology
+        self.arcsec_per_kpc = 1.0 / cosmology.kpc_per_arcsec(z_lens)
+        self._index = {c.name: c for c in comps}
+        self._packs = self._build_packs(comps)
+
+    def _build_packs(self, comps):
+        rows = {}
+        for c in comps:
+            rows.setdefault(c.kind, []).append(c._pack(self.arcsec_per_kpc))
+        packs = {}
+        for kind, lst in rows.items():
+            prof = PROFILES[kind]
+            packs[kind] = tuple(np.ascontiguousarray(np.concatenate([np.asarray(r[f], dtype=float)
+                                                                     for r in lst]))
+                                for f in prof.fields)
+        return packs
+
+    # -- introspection --------------------------------------------------------------------
+    @property
+    def names(self):
+        """Component names in order."""
+        return tuple(self._index)
+
+    def __getitem__(self, name):
+        try:
+            return self._index[name]
+        except KeyError:
+            raise KeyError(f"no component {name!r}; the model has {list(self._index)}") from None
+
+    def __len__(self):
+        return len(self.components)
+
+    def __repr__(self):
+        return (f"MassModel({len(self.components)} components: {', '.join(self.names)}; "
+                f"z_lens={self.z_lens}, {self.cosmology})")
+
+    @property
+    def params(self):
+        """All sampleable parameters as ``{"<component>.<param>": value}``."""
+        return {f"{c.name}.{p}": v for c in self.components for p, v in c.params.items()}
+
+    # -- making new models ----------------------------------------------------------------
+    def replace(self, changes=None, **kw):
+        """A new model with some parameters changed, e.g. ``replace({"halo1.sigma": 900})``.
+
+        Components not named keep their (already validated) declarations.
+        """
+        changes = dict(changes or {}, **kw)
+        per = {}
+        for key, v in changes.items():
+            comp, _, par = key.partition(".")
+            if comp not in self._index or not par:
+                raise ValueError(f"unknown parameter {key!r}; parameters are '<component>.<param>' "
+                                 f"with components {list(self._index)}")
+            if par not in self._index[comp].param_names:
+                raise ValueError(f"unknown parameter {key!r}; {comp} has "
+                                 f"{list(self._index[comp].param_names)}")
+            per.setdefault(comp, {})[par] = v
+        comps = [c.replace(**per[c.name]) if c.name in per else c for c in self.components]
+        return MassModel(comps, self.z_lens, self.cosmology)
+
+    def select(self, names):
+        """A model with only the named components (same redshift and fiducial cosmology)."""
+        names = [names] if isinstance(names, str) else list(names)
+        for n in names:
+            self[n]
+        return MassModel([c for c in self.components if c.name in names], self.z_lens,
+                         self.cosmology)
+
+    def without(self, names):
+        """A model without the named components."""
+        names = [names] if isinstance(names, str) else list(names)
+        for n in names:
+            self[n]
+        return MassModel([c for c in self.components if c.name not in names], self.z_lens,
+                         self.cosmology)
+
+    # -- distances ------------------------------------------------------------------------
+    def dls_ds(self, z_s, cosmology=None):
+        """D_ls/D_s for a source at ``z_s`` (> z_lens) in ``cosmology`` (default: fiducial)."""
+        cosmo = self.cosmology if cosmology is None else cosmology
+        zs = _finite("z_s", z_s, "MassModel")
+        if zs <= self.z_lens:
+            raise ValueError(f"z_s must be > z_lens = {self.z_lens}, got z_s = {zs}")
+        return float(cosmo.dls_ds(self.z_lens, zs))
+
+    def _ratio(self, z_s, cosmology, dls_ds):
+        if dls_ds is not None:
+            r = _finite("dls_ds", dls_ds, "MassModel")
+            if r < 0:
+                raise ValueError(f"dls_ds must be >= 0, got {r}")
+            return r
+        if z_s is None:
+            raise ValueError("give the source redshift z_s (or dls_ds=)")
+        return self.dls_ds(z_s, cosmology)
+
+    # -- evaluations at D_ls/D_s = 1 (kernels) -------------------------------------------
+    def _deflection1(self, x, y):
+        ax = np.zeros_like(x)
+        ay = np.zeros_like(x)
+        for kind, pack in self._packs.items():
+            PROFILES[kind].deflection(x, y, *pack, ax, ay)
+        return ax, ay
+
+    def _hessian1(self, x, y):
+        hxx = np.zeros_like(x)
+        hxy = np.zeros_like(x)
+        hyy = np.zeros_like(x)
+        for kind, pack in self._packs.items():
+            PROFILES[kind].hessian(x, y, *pack, hxx, hxy, hyy)
+        return hxx, hxy, hyy
+
+    def _scalar1(self, x, y, what):
+        out = np.zeros_like(x)
+        for kind, pack in self._packs.items():
+            getattr(PROFILES[kind], what)(x, y, *pack, out)
+        return out
+
+    # -- public evaluations ---------------------------------------------------------------
+    def deflection(self, x, y, z_s=None, *, cosmology=None, dls_ds=None):
+        """Deflection angle at image-plane positions.
+
+        Parameters
+        ----------
+        x, y : float or array (same shape), arcsec
+        z_s : float
+            Source redshift (> z_lens).
+        cosmology : Cosmology, optional
+            Cosmology of the distance ratio (default: the fiducial one).
+        dls_ds : float, optional
+            Use this D_ls/D_s instead of computing it from ``z_s``.
+
+        Returns
+        -------
+        alpha_x, alpha_y : arrays of the shape of x, arcsec
+        """
+        f = self._ratio(z_s, cosmology, dls_ds)
+        xf, yf, shape = _points(x, y)
+        ax, ay = self._deflection1(xf, yf)
+        ax *= f
+        ay *= f
+        return ax.reshape(shape), ay.reshape(shape)
+
+    def ray_trace(self, x, y, z_s=None, *, cosmology=None, dls_ds=None):
+        """Source-plane positions ``beta = theta - alpha(theta)`` (arcsec)."""
+        ax, ay = self.deflection(x, y, z_s, cosmology=cosmology, dls_ds=dls_ds)
+        return np.asarray(x, dtype=float) - ax, np.asarray(y, dtype=float) - ay
+
+    def hessian(self, x, y, z_s=None, *, cosmology=None, dls_ds=None):
+        """Second derivatives of the lensing potential ``(psi_xx, psi_xy, psi_yy)``
+        (dimensionless), analytic."""
+        f = self._ratio(z_s, cosmology, dls_ds)
+        xf, yf, shape = _points(x, y)
+        return tuple((h * f).reshape(shape) for h in self._hessian1(xf, yf))
+
+    def convergence(self, x, y, z_s=None, *, cosmology=None, dls_ds=None):
+        """Convergence kappa (dimensionless) from the closed-form profiles."""
+        f = self._ratio(z_s, cosmology, dls_ds)
+        xf, yf, shape = _points(x, y)
+        return (self._scalar1(xf, yf, "convergence") * f).reshape(shape)
+
+    def shear(self, x, y, z_s=None, *, cosmology=None, dls_ds=None):
+        """Shear ``(gamma1, gamma2) = ((psi_xx - psi_yy)/2, psi_xy)`` (dimensionless)."""
+        hxx, hxy, hyy = self.hessian(x, y, z_s, cosmology=cosmology, dls_ds=dls_ds)
+        return 0.5 * (hxx - hyy), hxy
+
+    def jacobian_det(self, x, y, z_s=None, *, cosmology=None, dls_ds=None):
+        """``det A = (1 - kappa)^2 - |gamma|^2`` (dimensionless)."""
+        hxx, hxy, hyy = self.hessian(x, y, z_s, cosmology=cosmology, dls_ds=dls_ds)
+        return (1.0 - hxx) * (1.0 - hyy) - hxy * hxy
+
+    def magnification(self, x, y, z_s=None, *, cosmology=None, dls_ds=None):
+        """Signed magnification ``mu = 1/det A`` (dimensionless; inf on a critical curve)."""
+        det = self.jacobian_det(x, y, z_s, cosmology=cosmology, dls_ds=dls_ds)
+        with np.errstate(divide="ignore"):
+            return 1.0 / det
+
+    def eigenvalues(self, x, y, z_s=None, *, cosmology=None, dls_ds=None):
+        """Tangential and radial eigenvalues ``(1 - kappa - |gamma|, 1 - kappa + |gamma|)``."""
+        hxx, hxy, hyy = self.hessian(x, y, z_s, cosmology=cosmology, dls_ds=dls_ds)
+        k = 0.5 * (hxx + hyy)
+        g = np.hypot(0.5 * (hxx - hyy), hxy)
+        return 1.0 - k - g, 1.0 - k + g
+
+    def potential(self, x, y, z_s=None, *, cosmology=None, dls_ds=None):
+        """Lensing potential (arcsec^2), defined up to an additive constant."""
+        f = self._ratio(z_s, cosmology, dls_ds)
+        xf, yf, shape = _points(x, y)
+        return (self._scalar1(xf, yf, "potential") * f).reshape(shape)
+
+    def sigma_crit(self, z_s, cosmology=None):
+        """Critical surface density (M_sun/kpc^2) for a source at ``z_s``."""
+        cosmo = self.cosmology if cosmology is None else cosmology
+        self.dls_ds(z_s, cosmo)
+        return float(cosmo.sigma_crit(self.z_lens, z_s))
+
+    def surface_density(self, x, y):
+        """Surface mass density (M_sun/kpc^2) in the fiducial cosmology (independent of z_s)."""
+        xf, yf, shape = _points(x, y)
+        zs_ref = 2.0 * self.z_lens + 1.0  # any z_s: kappa * Sigma_crit does not depend on it
+        k = self._scalar1(xf, yf, "convergence") * self.dls_ds(zs_ref)
+        return (k * self.sigma_crit(zs_ref)).reshape(shape)

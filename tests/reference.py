@@ -1,0 +1,104 @@
+"""Slow, obviously correct twins of curling's kernels, written independently of them.
+
+They use other formulas than the kernels (one-dimensional homoeoid integrals, line-of-sight
+integrals, plain loops), so agreement is evidence, not a tautology.
+"""
+import math
+
+import numpy as np
+from scipy import integrate
+
+C_KMS = 299792.458
+ARCSEC = 180 * 3600 / math.pi
+
+
+def b0(sigma):
+    """6 pi sigma^2/c^2 in arcsec."""
+    return 6 * math.pi * (sigma / C_KMS) ** 2 * ARCSEC
+
+
+def eps_of(e):
+    """Kassiola-Kovner eps from Lenstool's ellipticite (textbook form)."""
+    return 0.0 if e == 0 else (1 - math.sqrt(1 - e * e)) / e
+
+
+def kappa_dpie(x, y, x0, y0, e, theta, a, s, b0_):
+    """SPEC 2.1 closed-form convergence (D_ls/D_s = 1), scalar."""
+    eps = eps_of(e)
+    t = math.radians(theta)
+    dx, dy = x - x0, y - y0
+    xp = math.cos(t) * dx + math.sin(t) * dy
+    yp = -math.sin(t) * dx + math.cos(t) * dy
+    rho2 = xp ** 2 / (1 + eps) ** 2 + yp ** 2 / (1 - eps) ** 2
+    if math.isinf(s):
+        return b0_ / 2 / math.sqrt(a * a + rho2)
+    return b0_ / 2 * s / (s - a) * (1 / math.sqrt(a * a + rho2) - 1 / math.sqrt(s * s + rho2))
+
+
+def alpha_dpie_integral(x, y, x0, y0, e, theta, a, s, b0_):
+    """Deflection of an elliptical dPIE by the homoeoid integrals (Keeton 2001, eq. 27-28):
+    alpha_x' = q x' J0, alpha_y' = q y' J1, J_n = int_0^1 kappa(xi(u)) / (1-(1-q^2)u)^(n+1/2) du,
+    xi(u)^2 = u (x'^2 + y'^2/(1-(1-q^2)u)), for kappa constant on x'^2 + y'^2/q^2 = xi^2."""
+    eps = eps_of(e)
+    q = (1 - eps) / (1 + eps)
+    t = math.radians(theta)
+    dx, dy = x - x0, y - y0
+    xp = math.cos(t) * dx + math.sin(t) * dy
+    yp = -math.sin(t) * dx + math.cos(t) * dy
+
+    def kap(xi2):
+        rho2 = xi2 / (1 + eps) ** 2
+        if math.isinf(s):
+            return b0_ / 2 / math.sqrt(a * a + rho2)
+        return b0_ / 2 * s / (s - a) * (1 / math.sqrt(a * a + rho2) - 1 / math.sqrt(s * s + rho2))
+
+    def integrand(u, n):
+        w = 1 - (1 - q * q) * u
+        return kap(u * (xp * xp + yp * yp / w)) / w ** (n + 0.5)
+
+    j0 = integrate.quad(integrand, 0, 1, args=(0,), epsabs=0, epsrel=1e-13, limit=200)[0]
+    j1 = integrate.quad(integrand, 0, 1, args=(1,), epsabs=0, epsrel=1e-13, limit=200)[0]
+    axp, ayp = q * xp * j0, q * yp * j1
+    return (math.cos(t) * axp - math.sin(t) * ayp, math.sin(t) * axp + math.cos(t) * ayp)
+
+
+def alpha_dpie_circular(x, y, x0, y0, a, s, b0_):
+    """SPEC 2.1 circular closed form alpha(R) = b0 s/(s-a) [(sqrt(a^2+R^2)-a) - (sqrt(s^2+R^2)-s)]/R."""
+    dx, dy = np.asarray(x) - x0, np.asarray(y) - y0
+    r = np.hypot(dx, dy)
+    # (sqrt(a^2+R^2) - a)/R written as R/(sqrt(a^2+R^2) + a) to keep digits at small R
+    with np.errstate(invalid="ignore", divide="ignore"):
+        amp = b0_ * s / (s - a) * (r / (np.sqrt(a * a + r * r) + a) - r / (np.sqrt(s * s + r * r) + s))
+        return np.nan_to_num(amp * dx / r), np.nan_to_num(amp * dy / r)
+
+
+def kappa_nfw_los(R, rs, ks):
+    """NFW convergence by the line-of-sight integral of rho = rho_s/((r/rs)(1+r/rs)^2):
+    kappa = 2 ks int_0^inf dz' / (X' (1+X')^2), X' = sqrt(R^2 + z^2)/rs, with ks = rho_s rs/Sigma_cr
+    (z in units of rs)."""
+    X = R / rs
+
+    def f(z):
+        r = math.sqrt(X * X + z * z)
+        return 1 / (r * (1 + r) ** 2)
+
+    return 2 * ks * integrate.quad(f, 0, np.inf, epsabs=0, epsrel=1e-12, limit=400)[0]
+
+
+def fd_jacobian(fun, x, y, h=1e-3):
+    """Fourth-order central differences of a vector field fun(x, y) -> (fx, fy).
+
+    Returns dfx/dx, dfx/dy, dfy/dx, dfy/dy."""
+    def d(axis):
+        out = []
+        for k, c in ((-2, 1), (-1, -8), (1, 8), (2, -1)):
+            xx = x + k * h if axis == 0 else x
+            yy = y + k * h if axis == 1 else y
+            out.append((c, fun(xx, yy)))
+        fx = sum(c * v[0] for c, v in out) / (12 * h)
+        fy = sum(c * v[1] for c, v in out) / (12 * h)
+        return fx, fy
+
+    fxx, fyx = d(0)
+    fxy, fyy = d(1)
+    return fxx, fxy, fyx, fyy
