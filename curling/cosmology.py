@@ -205,8 +205,8 @@ class Cosmology:
                                  "do not broadcast") from None
             if np.any(a2 < a1):
                 i = np.flatnonzero((a2 < a1).ravel())[0]
-                raise ValueError(f"{name2} must be >= {name1}, got {name1}={a1.ravel()[i]!r} and "
-                                 f"{name2}={a2.ravel()[i]!r}")
+                raise ValueError(f"{name2} must be >= {name1}, got {name1}={float(a1.ravel()[i])!r} and "
+                                 f"{name2}={float(a2.ravel()[i])!r}")
         shape = a1.shape
         return (np.ascontiguousarray(a1, dtype=np.float64).ravel(),
                 np.ascontiguousarray(a2, dtype=np.float64).ravel(), shape)
@@ -312,8 +312,14 @@ class Cosmology:
         -------
         float or ndarray
             kpc per arcsec; a float for a scalar ``z``.
+
+        Raises
+        ------
+        ValueError
+            For a negative or non-finite ``z``.
         """
-        return self.angular_diameter_distance(z) * (1000.0 * _RAD_PER_ARCSEC)
+        a = _redshifts("z", z)
+        return self.angular_diameter_distance(a if a.ndim else float(a)) * (1000.0 * _RAD_PER_ARCSEC)
 
     # -- lensing --------------------------------------------------------------------------------
 

@@ -19,10 +19,12 @@ whose integrand is smooth and slowly varying from z = 0 to z = 1100 (it tends to
 in the matter era). It is integrated with a composite Gauss-Legendre rule: ``[x1, x2]`` is cut into
 ``ceil((x2 - x1) / PANEL_WIDTH)`` equal panels of ``GL_ORDER`` nodes each.
 
-Accuracy (see ``tests/test_cosmology.py``): the nearest complex singularity of the integrand sits at
-``Im x = pi / (3 |w|)`` from the real axis (where matter and dark energy terms cancel), so the rule is
-slowest for very negative ``w``; with the chosen order and panel width the relative error is below
-1e-13 for ``w >= -2`` and below 1e-11 for ``w >= -3`` (0 <= z <= 1100).
+Accuracy (``tests/test_cosmology.py`` against astropy; scans against 25-digit mpmath quadrature): the
+nearest complex singularities of the integrand, where the matter and dark energy terms cancel, sit
+``pi / (3 |w|)`` off the real axis, so panels are narrowed by ``2 / |w|`` when ``|w| > 2``. With 16 nodes
+per panel of width <= 1 the relative error is below 1e-13 for 0 <= z1 < z2 <= 1100, 0.01 <= om <= 1,
+-5 <= w <= 0.3, |wa| <= 1.5 and |ok| <= 0.1. It grows to ~1e-11 for closed models close to a bounce
+(``E(z)^2 / (1+z)^2`` dipping to ~0.1 of its value today).
 """
 import math
 

@@ -172,6 +172,73 @@ def _rot_in(dx, dy, ct, st):
 
 
 # --------------------------------------------------------------------------------------------
+# blocks: one lens over a contiguous slice of points (slices start at 0, so the loops carry no
+# negative-index checks and the circular ones vectorise)
+# --------------------------------------------------------------------------------------------
+@ijit
+def _block_alpha_circ(xs, ys, axs, ays, xc, yc, a, s, b0):
+    """Circular dPIE with a > 0 and finite s: branch-free."""
+    a2 = a * a
+    s2 = s * s
+    kk = b0 * s / (s - a)
+    for i in range(xs.size):
+        dx = xs[i] - xc
+        dy = ys[i] - yc
+        r2 = dx * dx + dy * dy
+        pa = math.sqrt(a2 + r2) + a
+        ps = math.sqrt(s2 + r2) + s
+        f = kk * (ps - pa) / (pa * ps)  # b0 s/(s-a) [1/(sqrt(a^2+R^2)+a) - 1/(sqrt(s^2+R^2)+s)]
+        axs[i] += f * dx
+        ays[i] += f * dy
+
+
+@ijit
+def _block_alpha_gen(xs, ys, axs, ays, xc, yc, ct, st, e, a, s, b0):
+    """Any dPIE (elliptical, untruncated or singular)."""
+    for i in range(xs.size):
+        xp, yp = _rot_in(xs[i] - xc, ys[i] - yc, ct, st)
+        if e == 0.0:
+            fx, fy = _alpha_circ(xp, yp, a, s, b0)
+        else:
+            fx, fy = _alpha_ell(xp, yp, e, a, s, b0)
+        axs[i] += ct * fx - st * fy
+        ays[i] += st * fx + ct * fy
+
+
+@ijit
+def _block_hess_circ(xs, ys, hxx, hxy, hyy, xc, yc, a, s, b0):
+    """Circular dPIE with a > 0 and finite s: H = f 1 + g (dx, dy)(dx, dy)^T with
+    alpha = f(R) (dx, dy) and g = f'(R)/R."""
+    a2 = a * a
+    s2 = s * s
+    kk = b0 * s / (s - a)
+    for i in range(xs.size):
+        dx = xs[i] - xc
+        dy = ys[i] - yc
+        r2 = dx * dx + dy * dy
+        qa = math.sqrt(a2 + r2)
+        qs = math.sqrt(s2 + r2)
+        pa = qa + a
+        ps = qs + s
+        f = kk * (ps - pa) / (pa * ps)
+        g = kk * (1.0 / (qs * ps * ps) - 1.0 / (qa * pa * pa))
+        hxx[i] += f + g * dx * dx
+        hyy[i] += f + g * dy * dy
+        hxy[i] += g * dx * dy
+
+
+@ijit
+def _block_hess_gen(xs, ys, hxx, hxy, hyy, xc, yc, ct, st, e, a, s, b0):
+    for i in range(xs.size):
+        xp, yp = _rot_in(xs[i] - xc, ys[i] - yc, ct, st)
+        lxx, lxy, lyy = _hess_local(xp, yp, e, a, s, b0)
+        # H = R L R^T with R = [[ct, -st], [st, ct]]
+        hxx[i] += ct * ct * lxx - 2.0 * ct * st * lxy + st * st * lyy
+        hyy[i] += st * st * lxx + 2.0 * ct * st * lxy + ct * ct * lyy
+        hxy[i] += ct * st * (lxx - lyy) + (ct * ct - st * st) * lxy
+
+
+# --------------------------------------------------------------------------------------------
 # array drivers over many lenses (struct of arrays) and many points; they ACCUMULATE into out
 # --------------------------------------------------------------------------------------------
 @pjit
@@ -189,58 +256,41 @@ def deflection_dpie(x, y, x0, y0, cos_t, sin_t, eps, a, s, b0, ax, ay):
         Accumulators, modified in place.
     """
     n = x.size
-    nl = x0.size
     nchunk = (n + CHUNK - 1) // CHUNK
     for c in prange(nchunk):
         i0 = c * CHUNK
         i1 = min(n, i0 + CHUNK)
-        for j in range(nl):
-            xc = x0[j]
-            yc = y0[j]
-            e = eps[j]
-            aj = a[j]
-            sj = s[j]
-            bj = b0[j]
-            if e == 0.0:
-                for i in range(i0, i1):
-                    fx, fy = _alpha_circ(x[i] - xc, y[i] - yc, aj, sj, bj)
-                    ax[i] += fx
-                    ay[i] += fy
+        xs = x[i0:i1]
+        ys = y[i0:i1]
+        axs = ax[i0:i1]
+        ays = ay[i0:i1]
+        for j in range(x0.size):
+            if eps[j] == 0.0 and a[j] > 0.0 and s[j] < math.inf:
+                _block_alpha_circ(xs, ys, axs, ays, x0[j], y0[j], a[j], s[j], b0[j])
             else:
-                ct = cos_t[j]
-                st = sin_t[j]
-                for i in range(i0, i1):
-                    xp, yp = _rot_in(x[i] - xc, y[i] - yc, ct, st)
-                    fx, fy = _alpha_ell(xp, yp, e, aj, sj, bj)
-                    ax[i] += ct * fx - st * fy
-                    ay[i] += st * fx + ct * fy
+                _block_alpha_gen(xs, ys, axs, ays, x0[j], y0[j], cos_t[j], sin_t[j], eps[j],
+                                 a[j], s[j], b0[j])
 
 
 @pjit
 def hessian_dpie(x, y, x0, y0, cos_t, sin_t, eps, a, s, b0, hxx, hxy, hyy):
     """Add the Hessian (psi_xx, psi_xy, psi_yy) of dPIE lenses at (x, y); see ``deflection_dpie``."""
     n = x.size
-    nl = x0.size
     nchunk = (n + CHUNK - 1) // CHUNK
     for c in prange(nchunk):
         i0 = c * CHUNK
         i1 = min(n, i0 + CHUNK)
-        for j in range(nl):
-            xc = x0[j]
-            yc = y0[j]
-            ct = cos_t[j]
-            st = sin_t[j]
-            e = eps[j]
-            aj = a[j]
-            sj = s[j]
-            bj = b0[j]
-            for i in range(i0, i1):
-                xp, yp = _rot_in(x[i] - xc, y[i] - yc, ct, st)
-                lxx, lxy, lyy = _hess_local(xp, yp, e, aj, sj, bj)
-                # H = R L R^T with R = [[ct, -st], [st, ct]]
-                hxx[i] += ct * ct * lxx - 2.0 * ct * st * lxy + st * st * lyy
-                hyy[i] += st * st * lxx + 2.0 * ct * st * lxy + ct * ct * lyy
-                hxy[i] += ct * st * (lxx - lyy) + (ct * ct - st * st) * lxy
+        xs = x[i0:i1]
+        ys = y[i0:i1]
+        h1 = hxx[i0:i1]
+        h2 = hxy[i0:i1]
+        h3 = hyy[i0:i1]
+        for j in range(x0.size):
+            if eps[j] == 0.0 and a[j] > 0.0 and s[j] < math.inf:
+                _block_hess_circ(xs, ys, h1, h2, h3, x0[j], y0[j], a[j], s[j], b0[j])
+            else:
+                _block_hess_gen(xs, ys, h1, h2, h3, x0[j], y0[j], cos_t[j], sin_t[j], eps[j],
+                                a[j], s[j], b0[j])
 
 
 @pjit

@@ -6,7 +6,7 @@ counter-clockwise from +x). Struct of arrays: ``g1 = gamma cos 2theta``, ``g2 = 
 """
 from numba import prange
 
-from ._jit import pjit
+from ._jit import jit, pjit
 
 
 @pjit
@@ -45,7 +45,7 @@ def potential_shear(x, y, g1, g2, out):
             out[i] += 0.5 * a * (x[i] * x[i] - y[i] * y[i]) + b * x[i] * y[i]
 
 
-@pjit
+@jit
 def convergence_shear(x, y, g1, g2, out):
     """A shear has no convergence (kept for the uniform kernel interface)."""
     return
