@@ -4,7 +4,9 @@ The likelihoods need D_ls/D_s of every family at every new cosmology; the issue 
 microseconds per call from Python for three source redshifts. Each call below draws the next
 (omega_m, w) from a precomputed list, so no result can be cached. The astropy row
 (``FlatwCDM(...)`` and two ``angular_diameter_distance`` calls, Tcmb0 = 0) is the baseline of the same
-table; the other rows carry ``speedup_vs_astropy`` and ``median_us`` in ``extra_info``.
+table, with a second astropy row that reuses prebuilt FlatwCDM objects (distances only); the other
+rows carry ``median_us``, ``meets_target``, ``speedup_vs_astropy`` and
+``speedup_vs_astropy_prebuilt`` in ``extra_info`` (see ``--benchmark-json``).
 
     python -m pytest benchmarks/test_bench_cosmology.py --benchmark-only -p no:cacheprovider
 
@@ -60,10 +62,25 @@ def _run(benchmark, name, call):
         benchmark.extra_info["meets_target"] = bool(median * 1e6 <= TARGET_US)
         if "astropy" in _MEDIANS:
             benchmark.extra_info["speedup_vs_astropy"] = round(_MEDIANS["astropy"] / median, 1)
+        if "astropy prebuilt" in _MEDIANS and name != "astropy prebuilt":
+            benchmark.extra_info["speedup_vs_astropy_prebuilt"] = round(
+                _MEDIANS["astropy prebuilt"] / median, 1)
 
 
 def test_astropy_baseline(benchmark):
     _run(benchmark, "astropy", lambda i: astropy_ratios(*PARAMS[i]))
+
+
+def test_astropy_prebuilt(benchmark):
+    """A kinder baseline: the two astropy distance calls only, on FlatwCDM objects built beforehand
+    (astropy 8 spends ~8 ms constructing a FlatwCDM, ~0.1 ms on the distances)."""
+    built = [FlatwCDM(H0=70.0, Om0=om, w0=w, Tcmb0=0.0) for om, w in PARAMS[:8]]
+
+    def call(i):
+        c = built[i % len(built)]
+        return (c.angular_diameter_distance(Z_L, Z_S) / c.angular_diameter_distance(Z_S)).value
+
+    _run(benchmark, "astropy prebuilt", lambda i: call(i % len(built)))
 
 
 def test_dls_ds_fast(benchmark):

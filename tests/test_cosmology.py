@@ -96,6 +96,24 @@ def test_phantom_dark_energy_matches_astropy():
                   ref.angular_diameter_distance(Z1, Z2).to_value(u.Mpc)) < RTOL
 
 
+@pytest.mark.parametrize("om, ode, w0, wa", [(0.05, 0.95, -2.0, 0.0), (0.3, 0.8, -1.0, 0.0),
+                                             (0.3, 0.65, -0.9, 0.4), (0.1, 0.9, -4.0, 0.0)])
+def test_kernel_against_tight_quadpack(om, ode, w0, wa):
+    """The kernel alone against QUADPACK at epsrel = 1e-13 (tighter than astropy's defaults): 1e-12."""
+    from scipy.integrate import quad
+
+    ok = 1.0 - om - ode
+
+    def inv_e(z):
+        f_de = (1 + z) ** (3 * (1 + w0 + wa)) * math.exp(-3 * wa * z / (1 + z))
+        return 1.0 / math.sqrt(om * (1 + z) ** 3 + ok * (1 + z) ** 2 + ode * f_de)
+
+    for z1, z2 in [(0.0, 0.3), (0.4, 0.41), (0.4, 6.0), (0.0, 19.9), (3.0, 1100.0)]:
+        pts = [z for z in (1.0, 3.0, 10.0, 30.0, 100.0, 300.0) if z1 < z < z2]
+        ref = quad(inv_e, z1, z2, epsabs=0.0, epsrel=1e-13, limit=500, points=pts or None)[0]
+        assert abs(kc.comoving_los(z1, z2, om, ode, w0, wa) / ref - 1) < 1e-12
+
+
 def test_curvature_is_continuous_at_flat():
     flat = Cosmology(0.3, -1.0)
     z = np.array([0.5, 3.0, 20.0, 1100.0])

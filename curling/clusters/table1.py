@@ -1,6 +1,7 @@
 """The paper's Table 1 (SPEC 6): the four mock clusters' components, as published.
 
-Columns of each component row: name, dx, dy (arcsec, Lenstool x to the West), ``e = 1 - b/a``
+The reference points (ra, dec) are the approximate centres of the real clusters, used only to
+give maps a sky WCS. Columns of each component row: name, dx, dy (arcsec, Lenstool x to the West), ``e = 1 - b/a``
 (the caption's definition), theta (deg), r_core, r_cut (kpc), sigma (km/s).
 """
 from __future__ import annotations
@@ -25,6 +26,8 @@ class ClusterSpec:
     r_core_ref: float  # kpc
     r_cut_ref: float  # kpc
     sigma_ref: float  # km/s
+    ra: float = 0.0  # deg, reference point (0, 0) on the sky (for WCS only)
+    dec: float = 0.0  # deg
 
     def main_halos(self, k=2):
         """The ``k`` most massive halos (by sigma^2 r_cut), used to place the members."""
@@ -40,7 +43,7 @@ TABLE1 = {
          ("halo4", 22.80, -48.15, 0.76, 122.0, 66.7, 988.0, 707.0),
          ("perturber1", 31.96, -65.55, 0.00, 0.0, 4.9, 274.0, 77.0),
          ("perturber2", 13.34, 2.62, 0.60, -46.0, 4.9, 65.0, 106.0)),
-        212, 17.02, 0.74, 74.0, 210.00),
+        212, 17.02, 0.74, 74.0, 210.00, 64.0380981, -24.0674834),
     "a2744": ClusterSpec(
         "a2744", "A2744-like", 0.40, 22, (1.5, 2.4, 3.8),
         (("halo1", -1.42, 0.55, 0.59, 91.0, 28.6, 1500.0, 515.0),
@@ -50,13 +53,13 @@ TABLE1 = {
          ("clump3", 24.23, 155.84, 0.00, 0.0, 1.4, 800.0, 294.0),
          ("bcg_n", 0.00, 0.00, 0.28, 133.0, 1.3, 800.0, 208.0),
          ("bcg_s", -17.95, -20.05, 0.74, 26.0, 0.2, 178.0, 308.0)),
-        223, 17.34, 0.15, 19.52, 252.66),
+        223, 17.34, 0.15, 19.52, 252.66, 3.58625, -30.4001667),
     "macs1206": ClusterSpec(
         "macs1206", "MACS1206-like", 0.45, 25, (1.9, 4.2, 5.7),
         (("halo1", -1.40, 0.14, 0.72, 19.0, 35.2, 1152.0, 748.0),
          ("halo2", 9.20, 3.63, 0.46, 117.0, 77.6, 1152.0, 663.0),
          ("clump1", -28.87, -6.83, 0.33, -25.0, 70.9, 1152.0, 501.0)),
-        258, 17.19, 0.86, 86.0, 210.0),
+        258, 17.19, 0.86, 86.0, 210.0, 181.550625, -8.8009444),
     "as1063": ClusterSpec(
         "as1063", "AS1063-like", 0.50, 23, (2.4, 3.3, 4.3),
         (("halo1", 1.44, -0.73, 0.63, -39.0, 111.3, 1220.0, 1165.0),
@@ -64,5 +67,5 @@ TABLE1 = {
          ("clump1", 18.90, -73.36, 0.80, -162.0, 8.6, 1155.0, 356.0),
          ("bcg", -18.05, 13.47, 0.13, -28.0, 221.7, 2070.0, 443.0),
          ("perturber", 0.20, -1.24, 0.34, -15.0, 88.1, 610.0, 250.0)),
-        222, 16.18, 0.91, 92.0, 210.0),
+        222, 16.18, 0.91, 92.0, 210.0, 342.1832083, -44.5308889),
 }

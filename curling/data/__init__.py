@@ -1,0 +1,1 @@
+"""Observations: point-image catalogues (:class:`Images`) and pixelated images (:class:`PixelImage`)."""
