@@ -58,11 +58,11 @@ def _run(benchmark, name, call):
     median = stats.stats.median
     _MEDIANS[name] = median
     benchmark.extra_info["median_us"] = round(median * 1e6, 3)
-    if name != "astropy":
+    if name != "astropy" and "astropy" in _MEDIANS:
+        benchmark.extra_info["speedup_vs_astropy"] = round(_MEDIANS["astropy"] / median, 1)
+    if not name.startswith("astropy"):
         benchmark.extra_info["meets_target"] = bool(median * 1e6 <= TARGET_US)
-        if "astropy" in _MEDIANS:
-            benchmark.extra_info["speedup_vs_astropy"] = round(_MEDIANS["astropy"] / median, 1)
-        if "astropy prebuilt" in _MEDIANS and name != "astropy prebuilt":
+        if "astropy prebuilt" in _MEDIANS:
             benchmark.extra_info["speedup_vs_astropy_prebuilt"] = round(
                 _MEDIANS["astropy prebuilt"] / median, 1)
 
@@ -80,7 +80,7 @@ def test_astropy_prebuilt(benchmark):
         c = built[i % len(built)]
         return (c.angular_diameter_distance(Z_L, Z_S) / c.angular_diameter_distance(Z_S)).value
 
-    _run(benchmark, "astropy prebuilt", lambda i: call(i % len(built)))
+    _run(benchmark, "astropy prebuilt", call)
 
 
 def test_dls_ds_fast(benchmark):

@@ -11,8 +11,9 @@ and the distances follow Hogg (1999, astro-ph/9905116): the line-of-sight comovi
 ``D_C(z1, z2) = D_H int_{z1}^{z2} dz / E(z)`` with ``D_H = c / H0``, the transverse comoving distance
 ``D_M = D_H sinh(sqrt(omega_k) D_C / D_H) / sqrt(omega_k)`` (sin for ``omega_k < 0``), and the
 angular-diameter distance ``D_A(z1, z2) = D_M(z1, z2) / (1 + z2)``. The integrals are Numba kernels
-(:mod:`curling.kernels.cosmology`) that agree with :mod:`astropy.cosmology` (``Tcmb0 = 0``) to ~1e-13
-relative for 0 <= z <= 1100.
+(:mod:`curling.kernels.cosmology`, 16-node Gauss-Legendre panels in ln(1+z)) that agree with
+:mod:`astropy.cosmology` (``Tcmb0 = 0``) to better than 1e-12 relative for 0 <= z <= 1100 (astropy's
+own QUADPACK error dominates; against 25-digit quadrature the kernels are good to ~1e-15).
 
 Two entry points serve the likelihoods, which need ``D_ls / D_s`` of a few source redshifts at every
 new (omega_m, w): :meth:`Cosmology.dls_ds_many` and the raw-float kernel :func:`dls_ds_fast`; both skip
@@ -44,7 +45,8 @@ Z_MAX_CHECK = 1100.0
 
 #: The fast path for the likelihoods: ``dls_ds_fast(z_l, z_s, omega_m, w, out) -> out`` fills the
 #: float64 array ``out`` with ``D_ls / D_s`` of flat wCDM for the float64 array ``z_s`` (0 where
-#: ``z_s <= z_l``). Raw floats and arrays, no validation; ~1-2 microseconds for three sources.
+#: ``z_s <= z_l``). Raw floats and arrays, no validation; ~1.7 microseconds for three sources
+#: (``benchmarks/test_bench_cosmology.py``).
 dls_ds_fast = _k.dls_ds_flat
 
 
