@@ -775,3 +775,33 @@ class MassModel:
         zs_ref = 2.0 * self.z_lens + 1.0  # any z_s: kappa * Sigma_crit does not depend on it
         k = self._scalar1(xf, yf, "convergence") * self.dls_ds(zs_ref)
         return (k * self.sigma_crit(zs_ref)).reshape(shape)
+
+    # -- image finding ----------------------------------------------------------------------
+    def image_finder(self, z_s=None, *, cosmology=None, dls_ds=None, **settings):
+        """The :class:`curling.images.ImageFinder` of this model for a source redshift.
+
+        It is built once per (distance ratio, settings) and cached on the model (models are
+        immutable), so later calls and :meth:`images` reuse the mapped mesh.
+        """
+        from .images import ImageFinder
+        f = self._ratio(z_s, cosmology, dls_ds)
+        key = (f, tuple(sorted((k, (tuple(v) if isinstance(v, (list, tuple)) else v))
+                               for k, v in settings.items())))
+        cache = self.__dict__.setdefault("_finders", {})
+        if key not in cache:
+            if len(cache) > 8:
+                cache.pop(next(iter(cache)))
+            cache[key] = ImageFinder(self, dls_ds=f, **settings)
+        return cache[key]
+
+    def images(self, beta_x, beta_y, z_s=None, *, cosmology=None, dls_ds=None, **settings):
+        """Every image of point sources at ``(beta_x, beta_y)`` (arcsec) for a source at ``z_s``.
+
+        Returns an :class:`curling.images.ImageSet` (positions, signed magnification, parity) for
+        a single source, or a list of them for arrays of sources. ``settings`` go to
+        :class:`curling.images.ImageFinder` (``domain``, ``cell``, ``min_cell``, ...).
+        """
+        finder = self.image_finder(z_s, cosmology=cosmology, dls_ds=dls_ds, **settings)
+        if np.ndim(beta_x) == 0 and np.ndim(beta_y) == 0:
+            return finder.find(beta_x, beta_y)[0]
+        return finder.find(beta_x, beta_y)
