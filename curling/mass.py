@@ -511,11 +511,26 @@ class Profile:
     hessian: object
     potential: object
     convergence: object
+    deflection_serial: object = None  # optional twins for a few points (no thread launch)
+    hessian_serial: object = None
+
+    def deflection_for(self, n):
+        return self.deflection_serial if (self.deflection_serial is not None and n < SERIAL_BELOW) \
+            else self.deflection
+
+    def hessian_for(self, n):
+        return self.hessian_serial if (self.hessian_serial is not None and n < SERIAL_BELOW) \
+            else self.hessian
+
+
+#: below this many points the serial kernels are used (a parallel launch costs more)
+SERIAL_BELOW = 2048
 
 
 PROFILES = {
     "dpie": Profile(_kdpie.PACK_FIELDS, _kdpie.deflection_dpie, _kdpie.hessian_dpie,
-                    _kdpie.potential_dpie, _kdpie.convergence_dpie),
+                    _kdpie.potential_dpie, _kdpie.convergence_dpie, _kdpie.deflection_dpie_serial,
+                    _kdpie.hessian_dpie_serial),
     "shear": Profile(("g1", "g2"), _kshear.deflection_shear, _kshear.hessian_shear,
                      _kshear.potential_shear, _kshear.convergence_shear),
     "nfw": Profile(("x0", "y0", "cos_t", "sin_t", "ep", "rs", "ks"), _knfw.deflection_nfw,
@@ -673,16 +688,18 @@ class MassModel:
     def _deflection1(self, x, y):
         ax = np.zeros_like(x)
         ay = np.zeros_like(x)
+        n = x.size
         for kind, pack in self._packs.items():
-            PROFILES[kind].deflection(x, y, *pack, ax, ay)
+            PROFILES[kind].deflection_for(n)(x, y, *pack, ax, ay)
         return ax, ay
 
     def _hessian1(self, x, y):
         hxx = np.zeros_like(x)
         hxy = np.zeros_like(x)
         hyy = np.zeros_like(x)
+        n = x.size
         for kind, pack in self._packs.items():
-            PROFILES[kind].hessian(x, y, *pack, hxx, hxy, hyy)
+            PROFILES[kind].hessian_for(n)(x, y, *pack, hxx, hxy, hyy)
         return hxx, hxy, hyy
 
     def _scalar1(self, x, y, what):

@@ -102,3 +102,61 @@ def fd_jacobian(fun, x, y, h=1e-3):
     fxx, fyx = d(0)
     fxy, fyy = d(1)
     return fxx, fxy, fyx, fyy
+
+
+def brute_images(model, z_s, bx, by, domain, h, patches=(), patch_h=None):
+    """Images of a point source by brute-force ray shooting, independent of curling's finder.
+
+    The domain is covered by a uniform grid of spacing ``h``; each square is cut into two
+    triangles, mapped to the source plane through ``model.ray_trace``, and every triangle that
+    contains the source yields an image (its barycentric point). ``patches`` are boxes
+    ``(x0, x1, y0, y1)``, aligned to the coarse grid, that are re-gridded at ``patch_h`` (member
+    cores). Hits closer than 3 grid steps are one image. Returns a list of (x, y) arrays, one per
+    source, with the grid step of each image.
+    """
+    def grid(x0, x1, y0, y1, step):
+        nx = int(round((x1 - x0) / step))
+        ny = int(round((y1 - y0) / step))
+        gx = np.linspace(x0, x1, nx + 1)
+        gy = np.linspace(y0, y1, ny + 1)
+        X, Y = np.meshgrid(gx, gy)
+        BX, BY = model.ray_trace(X, Y, z_s)
+        return X, Y, BX, BY
+
+    pieces = []
+    X, Y, BX, BY = grid(*domain, h)
+    excl = np.zeros((X.shape[0] - 1, X.shape[1] - 1), bool)
+    for (x0, x1, y0, y1) in patches:
+        cxm = 0.5 * (X[:-1, :-1] + X[1:, 1:])
+        cym = 0.5 * (Y[:-1, :-1] + Y[1:, 1:])
+        excl |= (cxm > x0) & (cxm < x1) & (cym > y0) & (cym < y1)
+    pieces.append((X, Y, BX, BY, excl, h))
+    for (x0, x1, y0, y1) in patches:
+        P = grid(x0, x1, y0, y1, patch_h)
+        pieces.append((*P, np.zeros((P[0].shape[0] - 1, P[0].shape[1] - 1), bool), patch_h))
+    out = []
+    for sx, sy in zip(np.atleast_1d(bx), np.atleast_1d(by)):
+        hits = []
+        for X, Y, BX, BY, excl, step in pieces:
+            rx, ry = BX - sx, BY - sy
+            corners = [(slice(None, -1), slice(None, -1)), (slice(None, -1), slice(1, None)),
+                       (slice(1, None), slice(1, None)), (slice(1, None), slice(None, -1))]
+            for tri in ((0, 1, 2), (0, 2, 3)):
+                vx = [rx[corners[k]] for k in tri]
+                vy = [ry[corners[k]] for k in tri]
+                # the origin is inside when the three edge cross products share a sign
+                c = [vx[k] * vy[(k + 1) % 3] - vy[k] * vx[(k + 1) % 3] for k in range(3)]
+                inside = (((c[0] >= 0) & (c[1] >= 0) & (c[2] >= 0)) |
+                          ((c[0] <= 0) & (c[1] <= 0) & (c[2] <= 0))) & ~excl
+                for j, i in zip(*np.nonzero(inside)):
+                    xs = [X[corners[k]][j, i] for k in tri]
+                    ys = [Y[corners[k]][j, i] for k in tri]
+                    w = np.array([c[1][j, i], c[2][j, i], c[0][j, i]])
+                    w = w / w.sum()
+                    hits.append((float(np.dot(w, xs)), float(np.dot(w, ys)), step))
+        merged = []
+        for x, y, step in hits:
+            if all(math.hypot(x - mx, y - my) > 3 * max(step, ms) for mx, my, ms in merged):
+                merged.append((x, y, step))
+        out.append(np.array(merged).reshape(-1, 3))
+    return out

@@ -43,7 +43,7 @@ import math
 import numpy as np
 from numba import prange
 
-from ._jit import ijit, pjit
+from ._jit import ijit, jit, pjit
 
 CHUNK = 512  # points handled per parallel task (stays in L1 while the lens loop runs over it)
 
@@ -241,6 +241,35 @@ def _block_hess_gen(xs, ys, hxx, hxy, hyy, xc, yc, ct, st, e, a, s, b0):
 # --------------------------------------------------------------------------------------------
 # array drivers over many lenses (struct of arrays) and many points; they ACCUMULATE into out
 # --------------------------------------------------------------------------------------------
+@ijit
+def _deflection_chunk(x, y, x0, y0, cos_t, sin_t, eps, a, s, b0, ax, ay, i0, i1):
+    xs = x[i0:i1]
+    ys = y[i0:i1]
+    axs = ax[i0:i1]
+    ays = ay[i0:i1]
+    for j in range(x0.size):
+        if eps[j] == 0.0 and a[j] > 0.0 and s[j] < math.inf:
+            _block_alpha_circ(xs, ys, axs, ays, x0[j], y0[j], a[j], s[j], b0[j])
+        else:
+            _block_alpha_gen(xs, ys, axs, ays, x0[j], y0[j], cos_t[j], sin_t[j], eps[j],
+                             a[j], s[j], b0[j])
+
+
+@ijit
+def _hessian_chunk(x, y, x0, y0, cos_t, sin_t, eps, a, s, b0, hxx, hxy, hyy, i0, i1):
+    xs = x[i0:i1]
+    ys = y[i0:i1]
+    h1 = hxx[i0:i1]
+    h2 = hxy[i0:i1]
+    h3 = hyy[i0:i1]
+    for j in range(x0.size):
+        if eps[j] == 0.0 and a[j] > 0.0 and s[j] < math.inf:
+            _block_hess_circ(xs, ys, h1, h2, h3, x0[j], y0[j], a[j], s[j], b0[j])
+        else:
+            _block_hess_gen(xs, ys, h1, h2, h3, x0[j], y0[j], cos_t[j], sin_t[j], eps[j],
+                            a[j], s[j], b0[j])
+
+
 @pjit
 def deflection_dpie(x, y, x0, y0, cos_t, sin_t, eps, a, s, b0, ax, ay):
     """Add the deflection of ``len(x0)`` dPIE lenses at points (x, y) to (ax, ay).
@@ -259,17 +288,17 @@ def deflection_dpie(x, y, x0, y0, cos_t, sin_t, eps, a, s, b0, ax, ay):
     nchunk = (n + CHUNK - 1) // CHUNK
     for c in prange(nchunk):
         i0 = c * CHUNK
-        i1 = min(n, i0 + CHUNK)
-        xs = x[i0:i1]
-        ys = y[i0:i1]
-        axs = ax[i0:i1]
-        ays = ay[i0:i1]
-        for j in range(x0.size):
-            if eps[j] == 0.0 and a[j] > 0.0 and s[j] < math.inf:
-                _block_alpha_circ(xs, ys, axs, ays, x0[j], y0[j], a[j], s[j], b0[j])
-            else:
-                _block_alpha_gen(xs, ys, axs, ays, x0[j], y0[j], cos_t[j], sin_t[j], eps[j],
-                                 a[j], s[j], b0[j])
+        _deflection_chunk(x, y, x0, y0, cos_t, sin_t, eps, a, s, b0, ax, ay, i0,
+                          min(n, i0 + CHUNK))
+
+
+@jit
+def deflection_dpie_serial(x, y, x0, y0, cos_t, sin_t, eps, a, s, b0, ax, ay):
+    """Serial twin of :func:`deflection_dpie` for a few points (no thread launch)."""
+    n = x.size
+    for i0 in range(0, n, CHUNK):
+        _deflection_chunk(x, y, x0, y0, cos_t, sin_t, eps, a, s, b0, ax, ay, i0,
+                          min(n, i0 + CHUNK))
 
 
 @pjit
@@ -279,18 +308,17 @@ def hessian_dpie(x, y, x0, y0, cos_t, sin_t, eps, a, s, b0, hxx, hxy, hyy):
     nchunk = (n + CHUNK - 1) // CHUNK
     for c in prange(nchunk):
         i0 = c * CHUNK
-        i1 = min(n, i0 + CHUNK)
-        xs = x[i0:i1]
-        ys = y[i0:i1]
-        h1 = hxx[i0:i1]
-        h2 = hxy[i0:i1]
-        h3 = hyy[i0:i1]
-        for j in range(x0.size):
-            if eps[j] == 0.0 and a[j] > 0.0 and s[j] < math.inf:
-                _block_hess_circ(xs, ys, h1, h2, h3, x0[j], y0[j], a[j], s[j], b0[j])
-            else:
-                _block_hess_gen(xs, ys, h1, h2, h3, x0[j], y0[j], cos_t[j], sin_t[j], eps[j],
-                                a[j], s[j], b0[j])
+        _hessian_chunk(x, y, x0, y0, cos_t, sin_t, eps, a, s, b0, hxx, hxy, hyy, i0,
+                       min(n, i0 + CHUNK))
+
+
+@jit
+def hessian_dpie_serial(x, y, x0, y0, cos_t, sin_t, eps, a, s, b0, hxx, hxy, hyy):
+    """Serial twin of :func:`hessian_dpie` for a few points."""
+    n = x.size
+    for i0 in range(0, n, CHUNK):
+        _hessian_chunk(x, y, x0, y0, cos_t, sin_t, eps, a, s, b0, hxx, hxy, hyy, i0,
+                       min(n, i0 + CHUNK))
 
 
 @pjit
