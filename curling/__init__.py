@@ -9,10 +9,15 @@ __version__ = "0.1.0"
 from .cosmology import Cosmology
 from .mass import (DPIE, NFW, MassModel, Members, Shear, axis_ratio_from_ellipticity,
                    ellipticity_from_axis_ratio, ellipticity_from_one_minus_q)
-from . import clusters
+from .images import ImageFinder, ImageSet
+from .data.images import Family, Images
+from .maps import Grid
+from .critical import caustics, critical_curves, einstein_radius
+from . import clusters, maps, critical, io
 
 __all__ = [
     "Cosmology", "MassModel", "DPIE", "Members", "Shear", "NFW",
     "ellipticity_from_axis_ratio", "axis_ratio_from_ellipticity", "ellipticity_from_one_minus_q",
-    "clusters", "__version__",
+    "ImageFinder", "ImageSet", "Family", "Images", "Grid", "critical_curves", "caustics",
+    "einstein_radius", "clusters", "maps", "critical", "io", "__version__",
 ]

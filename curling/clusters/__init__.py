@@ -13,7 +13,8 @@ from ..mass import DPIE, MassModel, Members, ellipticity_from_one_minus_q
 from ..population import draw_members
 from .table1 import TABLE1, ClusterSpec
 
-__all__ = ["available", "spec", "mass_model", "components", "members", "TABLE1", "ClusterSpec"]
+__all__ = ["available", "spec", "mass_model", "components", "members", "load", "MockCluster",
+           "TABLE1", "ClusterSpec"]
 
 #: the two readings of Table 1's ellipticity column (SPEC 2.1)
 ELLIPTICITY_READINGS = ("one_minus_q", "lenstool")
@@ -83,3 +84,6 @@ def mass_model(name, seed=0, with_members=True, ellipticity="one_minus_q", cosmo
     if with_members:
         comps.append(members(name, seed))
     return MassModel(comps, spec(name).z_lens, cosmology or Cosmology())
+
+
+from .mock import MockCluster, load  # noqa: E402  (needs the functions above)

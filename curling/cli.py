@@ -1,0 +1,273 @@
+"""The ``curling`` command.
+
+Subcommands are data: :data:`SUBCOMMANDS` maps a name to a :class:`Subcommand` (a help line, a
+function adding its arguments to an ``argparse`` parser, and a function running it from the
+parsed namespace and returning the exit status). To add one::
+
+    SUBCOMMANDS["simulate"] = Subcommand("simulate observations", _simulate_arguments,
+                                         _simulate_run)
+
+Exit status: 0 on success, 2 for invalid arguments (unknown cluster, bad sizes or redshifts,
+an output path that is not a usable directory), 1 when writing fails.
+"""
+from __future__ import annotations
+
+import argparse
+import math
+import os
+import sys
+import time
+import warnings
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+
+__all__ = ["main", "build_parser", "Subcommand", "SUBCOMMANDS", "CliError"]
+
+
+class CliError(Exception):
+    """An error reported to the user as ``curling <command>: error: <message>``.
+
+    Parameters
+    ----------
+    message : str
+    status : int
+        Exit status (2: invalid arguments, 1: failure while running).
+    """
+
+    def __init__(self, message, status=2):
+        super().__init__(message)
+        self.status = status
+
+
+@dataclass(frozen=True)
+class Subcommand:
+    """One subcommand of ``curling``.
+
+    Attributes
+    ----------
+    help : str
+        One line shown by ``curling --help``.
+    description : str
+        Paragraph shown by ``curling <name> --help``.
+    add_arguments : callable(argparse.ArgumentParser) -> None
+    run : callable(argparse.Namespace) -> int
+        Returns the exit status; raises :class:`CliError` for reported errors.
+    """
+
+    help: str
+    description: str
+    add_arguments: Callable
+    run: Callable
+
+
+# ------------------------------------------------------------------------------------------
+# curling maps
+# ------------------------------------------------------------------------------------------
+def _positive_float(text):
+    try:
+        v = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
+    if not (math.isfinite(v) and v > 0):
+        raise argparse.ArgumentTypeError(f"expected a finite number > 0, got {text!r}")
+    return v
+
+
+def _seed(text):
+    try:
+        v = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected an integer >= 0, got {text!r}") from None
+    if v < 0:
+        raise argparse.ArgumentTypeError(f"expected an integer >= 0, got {text!r}")
+    return v
+
+
+def _maps_arguments(p):
+    from .clusters import available
+
+    p.add_argument("cluster", metavar="CLUSTER", type=str.lower,
+                   help=f"mock cluster of the paper's Table 1, one of: {', '.join(available())} "
+                        f"(case-insensitive)")
+    p.add_argument("--zs", type=_positive_float, default=10.0, metavar="Z",
+                   help="source redshift of the maps and critical curves, > the cluster redshift "
+                        "(default: 10, the paper's magnification maps)")
+    p.add_argument("--size", type=_positive_float, default=72.0, metavar="ARCSEC",
+                   help="side of the square field centred on the cluster reference point, in "
+                        "arcsec (default: 72, the modelling field); the number of pixels is "
+                        "round(size / pixel-scale)")
+    p.add_argument("--pixel-scale", type=_positive_float, default=0.18, metavar="ARCSEC",
+                   help="pixel side in arcsec (default: 0.18, giving 400 x 400 pixels at the "
+                        "default size)")
+    p.add_argument("--seed", type=_seed, default=0, metavar="N",
+                   help="seed (integer >= 0) of the drawn cluster-member catalogue (default: 0); "
+                        "the same seed gives the same members")
+    p.add_argument("--out", type=Path, default=None, metavar="DIR",
+                   help="output directory, created if missing; existing files of the same names "
+                        "are replaced (default: ./curling-maps-CLUSTER)")
+    p.add_argument("--no-members", action="store_true",
+                   help="leave out the scaling-relation cluster members (only the Table 1 halos)")
+
+
+def _maps_run(args):
+    import numpy as np
+
+    from . import __version__
+    from .clusters import available, mass_model, spec
+    from .critical import DEFAULT_GRID, critical_curves, einstein_radius, is_closed
+    from .io.fits import write_fits_map
+    from .maps import Grid, convergence, magnification
+    from .plotting import save_map_png
+
+    t0 = time.perf_counter()
+    name = args.cluster
+    if name not in available():
+        raise CliError(f"unknown cluster {args.cluster!r}; available clusters: "
+                       f"{', '.join(available())}")
+    s = spec(name)
+    if not args.zs > s.z_lens:
+        raise CliError(f"--zs must be larger than the redshift of {s.label}, z = {s.z_lens}; "
+                       f"got {args.zs}")
+    try:
+        grid = Grid(size=args.size, pixel_scale=args.pixel_scale)
+    except ValueError as exc:
+        raise CliError(f"invalid --size/--pixel-scale: {exc}") from None
+    if grid.nx < 2:
+        raise CliError(f"--size {args.size} at --pixel-scale {args.pixel_scale} gives "
+                       f"{grid.nx} pixel(s); at least 2 x 2 are needed")
+    out = args.out if args.out is not None else Path(f"curling-maps-{name}")
+    if out.exists() and not out.is_dir():
+        raise CliError(f"--out {str(out)!r} exists and is not a directory")
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise CliError(f"cannot create the output directory --out {str(out)!r}: "
+                       f"{exc.strerror or exc}") from None
+    if not os.access(out, os.W_OK | os.X_OK):
+        raise CliError(f"the output directory --out {str(out)!r} is not writable")
+
+    model = mass_model(name, seed=args.seed, with_members=not args.no_members)
+    zs = args.zs
+    dls_ds = model.dls_ds(zs)
+    kappa = convergence(model, grid, zs)
+    mu = magnification(model, grid, zs)
+    absmu = np.abs(mu)
+    curves = critical_curves(model, zs, grid)
+    er_grid = grid if (grid.width >= DEFAULT_GRID.width and grid.height >= DEFAULT_GRID.height
+                       and grid.pixel_scale <= DEFAULT_GRID.pixel_scale) else DEFAULT_GRID
+    er_curves = curves if er_grid is grid else critical_curves(model, zs, er_grid)
+    with warnings.catch_warnings():  # open curves are reported in the summary
+        warnings.simplefilter("ignore", RuntimeWarning)
+        try:
+            theta_e = einstein_radius(model, zs, curves=er_curves)
+        except ValueError:
+            theta_e = None
+    n_cut = sum(not is_closed(c) for c in er_curves.tangential)
+
+    stem = f"{name}_zs{zs:g}"
+    cards = {"CLUSTER": (s.label, "mock cluster (Table 1)"),
+             "SEED": (args.seed, "seed of the member catalogue"),
+             "MEMBERS": (not args.no_members, "scaling-relation members included")}
+    common = dict(z_lens=s.z_lens, z_s=zs, dls_ds=dls_ds, cards=cards, overwrite=True)
+    written = []
+    try:
+        for q, data in (("kappa", kappa), ("mu", mu), ("absmu", absmu)):
+            written.append(write_fits_map(out / f"{stem}_{q}.fits", data, grid, s.ra, s.dec,
+                                          quantity=q, **common))
+        title = f"{s.label}, z_s = {zs:g}" + (" (no members)" if args.no_members else "")
+        written.append(save_map_png(out / f"{stem}_kappa.png", kappa, grid, curves=curves,
+                                    log=True, vmin=0.05, vmax=max(float(np.nanmax(kappa)), 0.1),
+                                    title=title, label=r"convergence $\kappa$"))
+        written.append(save_map_png(out / f"{stem}_absmu.png", absmu, grid, curves=curves,
+                                    log=True, vmin=1.0, vmax=1e3, title=title,
+                                    label=r"magnification $|\mu|$"))
+    except OSError as exc:
+        raise CliError(f"writing to {str(out)!r} failed: {exc}", status=1) from None
+
+    dt = time.perf_counter() - t0
+    members = ("no members" if args.no_members
+               else f"{len(model['members'])} members (seed {args.seed})")
+    print(f"curling {__version__} maps: {s.label} (z = {s.z_lens}), {members}")
+    print(f"  grid {grid.nx} x {grid.ny} pixels of {grid.pixel_scale:g}\" "
+          f"({grid.width:g}\" x {grid.height:g}\"), z_s = {zs:g}, D_ls/D_s = {dls_ds:.6f}")
+    print(f"  critical curves: {len(curves.tangential)} tangential, {len(curves.radial)} radial")
+    where = f"tangential curves on {er_grid.width:g}\" x {er_grid.height:g}\" at " \
+            f"{er_grid.pixel_scale:g}\""
+    if theta_e is None:
+        print(f"  Einstein radius: none (no closed tangential critical curve; {where})")
+    else:
+        extra = f"; {n_cut} curve(s) cut by the grid border ignored" if n_cut else ""
+        print(f"  Einstein radius: {theta_e:.3f} arcsec ({where}{extra})")
+    print("  files written:")
+    for p in written:
+        print(f"    {p}")
+    print(f"  done in {dt:.2f} s")
+    return 0
+
+
+# ------------------------------------------------------------------------------------------
+# the registry and the entry point
+# ------------------------------------------------------------------------------------------
+#: name -> Subcommand; the lead adds simulate, fit, report, demo, bench here
+SUBCOMMANDS = {
+    "maps": Subcommand(
+        help="convergence and magnification maps (FITS + PNG) of a mock cluster",
+        description="Compute the convergence kappa and the magnification mu (signed and |mu|) of "
+                    "one of the paper's mock clusters on a square field about its reference "
+                    "point, and write them as FITS maps with a sky WCS (North up, East left, "
+                    "TAN projection about the cluster's RA/Dec), PNG figures with the critical "
+                    "curves overlaid (log scale), and a summary with the effective Einstein "
+                    "radius. Files: CLUSTER_zsZ_{kappa,mu,absmu}.fits and "
+                    "CLUSTER_zsZ_{kappa,absmu}.png in DIR.",
+        add_arguments=_maps_arguments, run=_maps_run),
+}
+
+
+def build_parser(subcommands=None):
+    """The ``argparse`` parser of ``curling`` with one sub-parser per subcommand.
+
+    Parameters
+    ----------
+    subcommands : mapping of str to Subcommand, optional
+        Default :data:`SUBCOMMANDS`.
+    """
+    from . import __version__
+
+    subcommands = SUBCOMMANDS if subcommands is None else subcommands
+    parser = argparse.ArgumentParser(
+        prog="curling",
+        description="curling: strong-lens modelling of galaxy clusters (Lenstool conventions). "
+                    "Run 'curling COMMAND --help' for the options of a command.")
+    parser.add_argument("--version", action="version", version=f"curling {__version__}")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND", title="commands")
+    for name, cmd in subcommands.items():
+        p = sub.add_parser(name, help=cmd.help, description=cmd.description)
+        cmd.add_arguments(p)
+        p.set_defaults(_run=cmd.run, _name=name)
+    return parser
+
+
+def main(argv=None):
+    """Run ``curling`` with ``argv`` (default ``sys.argv[1:]``); returns the exit status.
+
+    ``--help`` and argument errors of ``argparse`` return their status (0, 2) instead of
+    raising SystemExit, so that ``main([...])`` can be called from Python.
+    """
+    parser = build_parser()
+    try:
+        args = parser.parse_args(argv)
+    except SystemExit as exc:
+        return int(exc.code or 0) if not isinstance(exc.code, str) else 2
+    if getattr(args, "_run", None) is None:
+        parser.print_help(sys.stderr)
+        return 2
+    try:
+        return int(args._run(args) or 0)
+    except CliError as exc:
+        print(f"curling {args._name}: error: {exc}", file=sys.stderr)
+        return exc.status
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

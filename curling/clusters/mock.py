@@ -1,0 +1,176 @@
+"""The paper's mock clusters as ready objects: mass, sources, observed images, truth (SPEC 6).
+
+What the paper used but did not publish is replaced by documented, seeded draws:
+
+* **source redshifts** (all but the three modelling ones) from a smooth HUDF-like photometric
+  redshift distribution ``p(z) ∝ z^2 exp(-(z/1.3)^1.5)`` restricted to ``1.0 <= z <= 8.4``
+  (peak at z ~ 1.6, median ~ 2.1);
+* **Sérsic sources**: half-light semi-major axis uniform in 0.3-0.8", index falling linearly from
+  4.5 at z = 1 to 1.0 at z = 8.4 (the Mowla et al. 2019 trend), axis ratio uniform in 0.4-1, angle
+  uniform, total magnitude uniform in 24-26 AB;
+* **positions**: uniform within ``placement`` arcsec of the reference point, redrawn until the
+  source has at least two *observable* images (``|mu| >= 0.1`` inside the 72" field);
+* **observed catalogue**: the observable images of the three modelling sources (at the table's
+  ``z_s,toy``), true positions plus N(0, 0.1") per axis, with sigma = 0.1".
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from functools import cached_property
+
+import numpy as np
+
+from ..data.images import Family, Images
+from . import components, mass_model, members, spec
+
+__all__ = ["MockCluster", "load", "hudf_redshifts", "FIELD", "MU_OBSERVED"]
+
+#: half-width of the modelling field (arcsec): 72" x 72"
+FIELD = 36.0
+#: images fainter than this |mu| are not in the observed catalogue
+MU_OBSERVED = 0.1
+#: positional error of the observed images (arcsec)
+SIGMA_POS = 0.1
+
+
+def hudf_redshifts(n, rng, z_min=1.0, z_max=8.4):
+    """Draw n redshifts from ``p(z) ∝ z^2 exp(-(z/1.3)^1.5)`` on ``[z_min, z_max]``."""
+    grid = np.linspace(z_min, z_max, 20001)
+    pdf = grid ** 2 * np.exp(-(grid / 1.3) ** 1.5)
+    cdf = np.concatenate([[0.0], np.cumsum(0.5 * (pdf[1:] + pdf[:-1]) * np.diff(grid))])
+    return np.interp(rng.random(n), cdf / cdf[-1], grid)
+
+
+def sersic_index(z):
+    """Sérsic index falling linearly from 4.5 at z = 1 to 1.0 at z = 8.4."""
+    return float(np.clip(4.5 - 3.5 * (z - 1.0) / 7.4, 1.0, 4.5))
+
+
+@dataclass(frozen=True)
+class SourceTruth:
+    """One source: its Sérsic parameters and its true images."""
+
+    x: float
+    y: float
+    z: float
+    mag: float
+    r_eff: float
+    n: float
+    q: float
+    phi: float
+    image_x: np.ndarray = field(repr=False)
+    image_y: np.ndarray = field(repr=False)
+    image_mu: np.ndarray = field(repr=False)
+
+    @property
+    def observable(self):
+        """Mask of the images in the observed catalogue (|mu| >= 0.1 inside the field)."""
+        return ((np.abs(self.image_mu) >= MU_OBSERVED) & (np.abs(self.image_x) <= FIELD)
+                & (np.abs(self.image_y) <= FIELD))
+
+
+class MockCluster:
+    """A mock cluster of the paper's Table 1: mass, sources, observations and truth.
+
+    Built by :func:`load`; everything derives from ``(name, seed, ellipticity)`` reproducibly.
+    The expensive parts (the Ns - 3 extra sources, pixel images) are computed on first access.
+    """
+
+    def __init__(self, name, seed=0, ellipticity="one_minus_q", n_families=3, placement=12.0):
+        self.spec = spec(name)
+        self.name = name
+        self.seed = int(seed)
+        self.ellipticity = ellipticity
+        n_max = len(self.spec.z_toy)
+        if not 1 <= int(n_families) <= n_max:
+            raise ValueError(f"n_families must be between 1 and {n_max} (the table's z_s,toy "
+                             f"redshifts {self.spec.z_toy}), got {n_families}")
+        self.n_families = int(n_families)
+        self.placement = float(placement)
+        #: the true mass model (Table 1 halos + seeded members)
+        self.mass = mass_model(name, seed=self.seed, ellipticity=ellipticity)
+
+    def __repr__(self):
+        return f"MockCluster({self.spec.label}, seed={self.seed}, z_lens={self.spec.z_lens})"
+
+    # -- sources ----------------------------------------------------------------------------
+    def _rng(self, stream):
+        return np.random.default_rng([self.seed, stream])
+
+    def _place(self, z, rng):
+        finder = self.mass.image_finder(z, domain=(-70.0, 70.0, -70.0, 70.0))
+        for _ in range(10000):
+            bx, by = rng.uniform(-self.placement, self.placement, 2)
+            r = finder(bx, by)
+            obs = ((np.abs(r.mu) >= MU_OBSERVED) & (np.abs(r.x) <= FIELD) & (np.abs(r.y) <= FIELD))
+            if obs.sum() >= 2:
+                return bx, by, r
+        raise RuntimeError(f"could not place a multiply imaged source at z = {z}")
+
+    def _source(self, z, rng):
+        bx, by, r = self._place(z, rng)
+        return SourceTruth(float(bx), float(by), float(z), float(rng.uniform(24.0, 26.0)),
+                           float(rng.uniform(0.3, 0.8)), sersic_index(z),
+                           float(rng.uniform(0.4, 1.0)), float(rng.uniform(0.0, 180.0)),
+                           r.x, r.y, r.mu)
+
+    @cached_property
+    def modelling_sources(self):
+        """The sources at the table's ``z_s,toy`` redshifts (the modelling families)."""
+        rng = self._rng(1)
+        return tuple(self._source(z, rng) for z in self.spec.z_toy[: self.n_families])
+
+    @cached_property
+    def sources(self):
+        """All Ns sources: the modelling ones first, then Ns - 3 HUDF-like ones."""
+        rng = self._rng(2)
+        zs = hudf_redshifts(self.spec.n_sources - len(self.spec.z_toy), rng)
+        extra = tuple(self._source(z, rng) for z in zs)
+        return self.modelling_sources + extra
+
+    # -- observations -----------------------------------------------------------------------
+    @cached_property
+    def images(self):
+        """The observed point-image catalogue of the modelling families (:class:`Images`)."""
+        rng = self._rng(3)
+        fams = []
+        for k, s in enumerate(self.modelling_sources):
+            m = s.observable
+            x = s.image_x[m] + rng.normal(0.0, SIGMA_POS, m.sum())
+            y = s.image_y[m] + rng.normal(0.0, SIGMA_POS, m.sum())
+            fams.append(Family(str(k + 1), s.z, x, y, SIGMA_POS))
+        return Images(fams)
+
+    @cached_property
+    def true_images(self):
+        """The noise-free catalogue of the same images (true positions)."""
+        fams = []
+        for k, s in enumerate(self.modelling_sources):
+            m = s.observable
+            fams.append(Family(str(k + 1), s.z, s.image_x[m], s.image_y[m], SIGMA_POS))
+        return Images(fams)
+
+    @property
+    def truth(self):
+        """Dict of the true parameters (``"<component>.<param>"``), cosmology and sources."""
+        p = dict(self.mass.params)
+        p["cosmology.omega_m"] = self.mass.cosmology.omega_m
+        p["cosmology.w"] = self.mass.cosmology.w
+        return {"params": p, "sources": self.modelling_sources, "mass": self.mass}
+
+
+def load(name, seed=0, ellipticity="one_minus_q", n_families=3):
+    """A mock cluster of the paper (Table 1), reproducible from ``seed``.
+
+    Parameters
+    ----------
+    name : str
+        ``"macs0416"``, ``"a2744"``, ``"macs1206"`` or ``"as1063"`` (:func:`available`).
+    seed : int
+        Seed of the member catalogue, the sources and the noise.
+    ellipticity : {"one_minus_q", "lenstool"}
+        Reading of Table 1's ellipticities (SPEC 2.1).
+    n_families : int
+        Number of modelling families (1 to 3).
+    """
+    return MockCluster(name, seed, ellipticity, n_families)

@@ -1,0 +1,98 @@
+"""The ``curling`` command line (curling.cli): the maps subcommand on a small grid, help texts
+and error exits."""
+import numpy as np
+import pytest
+
+from curling.cli import SUBCOMMANDS, build_parser, main
+from curling.clusters import available, mass_model, spec
+from curling.io import read_fits_map
+from curling.maps import Grid, convergence
+
+SMALL = ["--size", "20", "--pixel-scale", "0.5"]
+
+
+def test_maps_writes_fits_and_png(tmp_path, capsys):
+    out = tmp_path / "maps"
+    assert main(["maps", "A2744", *SMALL, "--zs", "3", "--out", str(out)]) == 0
+    stdout = capsys.readouterr().out
+    names = sorted(p.name for p in out.iterdir())
+    assert names == ["a2744_zs3_absmu.fits", "a2744_zs3_absmu.png", "a2744_zs3_kappa.fits",
+                     "a2744_zs3_kappa.png", "a2744_zs3_mu.fits"]
+    for n in names:
+        assert n in stdout
+    assert "Einstein radius:" in stdout and "done in" in stdout and "223 members" in stdout
+    for n in ("a2744_zs3_kappa.png", "a2744_zs3_absmu.png"):
+        assert (out / n).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    g = Grid(size=20.0, pixel_scale=0.5)
+    k = read_fits_map(out / "a2744_zs3_kappa.fits")
+    mu = read_fits_map(out / "a2744_zs3_mu.fits")
+    absmu = read_fits_map(out / "a2744_zs3_absmu.fits")
+    assert k.data.shape == (40, 40) and k.grid == g
+    assert np.array_equal(k.data, convergence(mass_model("a2744", seed=0), g, 3.0))
+    assert np.array_equal(absmu.data, np.abs(mu.data))
+    h = k.header
+    assert h["CRVAL1"] == spec("a2744").ra and h["CRVAL2"] == spec("a2744").dec
+    assert h["ZSOURCE"] == 3.0 and h["ZLENS"] == 0.4 and h["SEED"] == 0 and h["MEMBERS"] is True
+    assert mu.header["QUANTITY"] == "mu" and absmu.header["QUANTITY"] == "absmu"
+
+
+def test_maps_without_members_and_another_seed(tmp_path, capsys):
+    out = tmp_path / "nm"
+    assert main(["maps", "macs1206", *SMALL, "--no-members", "--out", str(out)]) == 0
+    assert "no members" in capsys.readouterr().out
+    assert read_fits_map(out / "macs1206_zs10_kappa.fits").header["MEMBERS"] is False
+
+
+def test_unknown_cluster_lists_the_available_ones(tmp_path, capsys):
+    assert main(["maps", "coma", "--out", str(tmp_path / "x")]) == 2
+    err = capsys.readouterr().err
+    assert "unknown cluster 'coma'" in err
+    for name in available():
+        assert name in err
+    assert not (tmp_path / "x").exists()
+
+
+def test_output_path_that_is_a_file(tmp_path, capsys):
+    f = tmp_path / "file.txt"
+    f.write_text("not a directory")
+    assert main(["maps", "a2744", *SMALL, "--out", str(f)]) != 0
+    assert "not a directory" in capsys.readouterr().err
+    assert main(["maps", "a2744", *SMALL, "--out", str(f / "sub")]) != 0
+    assert "cannot create the output directory" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("argv, words", [
+    (["maps", "a2744", "--zs", "0.3"], "--zs must be larger"),
+    (["maps", "a2744", "--size", "-3"], "--size"),
+    (["maps", "a2744", "--pixel-scale", "0"], "--pixel-scale"),
+    (["maps", "a2744", "--size", "0.4", "--pixel-scale", "0.5"], "--size"),
+    (["maps", "a2744", "--seed", "-1"], "--seed"),
+    (["maps"], "CLUSTER"),
+    (["nonsense"], "invalid choice"),
+])
+def test_bad_arguments_exit_with_status_2(tmp_path, capsys, argv, words):
+    assert main([*argv, "--out", str(tmp_path / "y")] if len(argv) > 1 else argv) == 2
+    assert words in capsys.readouterr().err
+
+
+def test_help_explains_every_option(capsys):
+    assert main(["--help"]) == 0
+    top = capsys.readouterr().out
+    for name in SUBCOMMANDS:
+        assert name in top
+    assert main(["maps", "--help"]) == 0
+    text = capsys.readouterr().out
+    for opt in ("--zs", "--size", "--pixel-scale", "--seed", "--out", "--no-members", "CLUSTER"):
+        assert opt in text
+    for name in available():
+        assert name in text
+    assert main([]) == 2  # no command: the help, on stderr
+    assert "COMMAND" in capsys.readouterr().err
+
+
+def test_every_option_has_a_help_text():
+    parser = build_parser()
+    sub = next(a for a in parser._actions if a.dest == "command")
+    for name, p in sub.choices.items():
+        for action in p._actions:
+            assert action.help, f"curling {name}: option {action.dest} has no help"
