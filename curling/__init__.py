@@ -12,12 +12,15 @@ from .mass import (DPIE, NFW, MassModel, Members, Shear, axis_ratio_from_ellipti
 from .images import ImageFinder, ImageSet
 from .data.images import Family, Images
 from .maps import Grid
+from .sources import Sersic, SersicPack
+from .data.pixels import PixelImage
 from .critical import caustics, critical_curves, einstein_radius
-from . import clusters, maps, critical, io
+from . import clusters, maps, critical, io, simulate
 
 __all__ = [
     "Cosmology", "MassModel", "DPIE", "Members", "Shear", "NFW",
     "ellipticity_from_axis_ratio", "axis_ratio_from_ellipticity", "ellipticity_from_one_minus_q",
     "ImageFinder", "ImageSet", "Family", "Images", "Grid", "critical_curves", "caustics",
-    "einstein_radius", "clusters", "maps", "critical", "io", "__version__",
+    "einstein_radius", "Sersic", "SersicPack", "PixelImage", "clusters", "maps", "critical",
+    "io", "simulate", "__version__",
 ]
