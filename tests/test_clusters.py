@@ -89,3 +89,24 @@ def test_bad_input():
         curling.Family("1", 2.0, [0.0], [1.0])
     with pytest.raises(ValueError, match="redshift > 0"):
         curling.Family("1", None, [0.0, 1.0], [1.0, 2.0])
+
+
+def test_pixel_image_save_and_read_back(a2744, tmp_path):
+    img = a2744.pixel_image
+    assert img.data.shape == (400, 400) and img.pixel_scale == 0.18
+    again = curling.clusters.load("a2744", seed=0).pixel_image
+    assert np.allclose(again.data, img.data, rtol=0, atol=1e-12)   # same seed, same image
+    # the noise map's variance matches the scatter of (data - truth)
+    truth = a2744.pixel_truth()
+    pull = (img.data - truth) / img.noise
+    assert abs(np.var(pull) - 1) < 0.02
+    files = a2744.save(tmp_path, figure=False, all_sources=False)
+    assert {p.rsplit("/", 1)[-1] for p in files} >= {"images.ecsv", "images.cat", "pixels.fits",
+                                                      "truth.json"}
+    back = curling.clusters.read(tmp_path)
+    assert np.array_equal(back["pixel_image"].data, img.data)
+    for f, g in zip(back["images"], a2744.images):
+        assert np.array_equal(f.x, g.x) and f.z == g.z
+    assert back["truth"]["params"]["halo1.sigma"] == 515.0
+    with pytest.raises(ValueError, match="no mock-cluster directory"):
+        curling.clusters.read(tmp_path / "nope")

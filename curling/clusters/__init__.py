@@ -13,7 +13,7 @@ from ..mass import DPIE, MassModel, Members, ellipticity_from_one_minus_q
 from ..population import draw_members
 from .table1 import TABLE1, ClusterSpec
 
-__all__ = ["available", "spec", "mass_model", "components", "members", "load", "MockCluster",
+__all__ = ["available", "spec", "mass_model", "components", "members", "load", "read", "MockCluster",
            "TABLE1", "ClusterSpec"]
 
 #: the two readings of Table 1's ellipticity column (SPEC 2.1)
@@ -86,4 +86,4 @@ def mass_model(name, seed=0, with_members=True, ellipticity="one_minus_q", cosmo
     return MassModel(comps, spec(name).z_lens, cosmology or Cosmology())
 
 
-from .mock import MockCluster, load  # noqa: E402  (needs the functions above)
+from .mock import MockCluster, load, read  # noqa: E402  (needs the functions above)

@@ -20,10 +20,14 @@ from functools import cached_property
 
 import numpy as np
 
-from ..data.images import Family, Images
-from . import components, mass_model, members, spec
+import json
+import os
 
-__all__ = ["MockCluster", "load", "hudf_redshifts", "FIELD", "MU_OBSERVED"]
+from ..data.images import Family, Images
+from . import mass_model, spec
+
+__all__ = ["MockCluster", "load", "hudf_redshifts", "FIELD", "MU_OBSERVED", "PIXEL_SCALE",
+           "NPIX"]
 
 #: half-width of the modelling field (arcsec): 72" x 72"
 FIELD = 36.0
@@ -31,6 +35,11 @@ FIELD = 36.0
 MU_OBSERVED = 0.1
 #: positional error of the observed images (arcsec)
 SIGMA_POS = 0.1
+#: the pixelated modelling data: 400 x 400 pixels of 0.18" (72" x 72")
+PIXEL_SCALE = 0.18
+NPIX = 400
+#: sub-pixel sampling of the simulated data (per side)
+SUBSAMPLE = 3
 
 
 def hudf_redshifts(n, rng, z_min=1.0, z_max=8.4):
@@ -61,6 +70,11 @@ class SourceTruth:
     image_x: np.ndarray = field(repr=False)
     image_y: np.ndarray = field(repr=False)
     image_mu: np.ndarray = field(repr=False)
+
+    def sersic(self):
+        """The source as a :class:`curling.Sersic`."""
+        from ..sources import Sersic
+        return Sersic(self.x, self.y, self.mag, self.r_eff, self.n, self.q, self.phi, self.z)
 
     @property
     def observable(self):
@@ -150,6 +164,100 @@ class MockCluster:
             fams.append(Family(str(k + 1), s.z, s.image_x[m], s.image_y[m], SIGMA_POS))
         return Images(fams)
 
+    def _observe(self, sources, stream, npix=NPIX, pixel_scale=PIXEL_SCALE, subsample=SUBSAMPLE):
+        from ..simulate import observe
+        return observe(self.mass, [src.sersic() for src in sources], (npix, npix), pixel_scale,
+                       seed=np.random.default_rng([self.seed, stream]), subsample=subsample)
+
+    @cached_property
+    def pixel_image(self):
+        """The observed 400 x 400 image at 0.18" of the modelling sources (:class:`PixelImage`:
+        sky-subtracted data in e-/s per pixel and its noise map, JWST-like noise of SPEC 5)."""
+        return self._observe(self.modelling_sources, 4)
+
+    @cached_property
+    def pixel_image_all(self):
+        """The same field with all Ns sources."""
+        return self._observe(self.sources, 5)
+
+    def pixel_truth(self, all_sources=False, npix=NPIX, pixel_scale=PIXEL_SCALE,
+                    subsample=SUBSAMPLE):
+        """Noise-free image (e-/s per pixel) of the modelling (or all) sources."""
+        from ..simulate import render
+        src = self.sources if all_sources else self.modelling_sources
+        return render(self.mass, [s.sersic() for s in src], (npix, npix), pixel_scale,
+                      subsample=subsample)
+
+    def simulate_full(self, pixel_scale=0.05, size=180.0, subsample=2, noise=True):
+        """The full simulation of all sources: ``size`` x ``size`` arcsec at ``pixel_scale``
+        (default 3600 x 3600 pixels of 0.05"), a :class:`PixelImage` (noise-free data with a
+        unit noise map when ``noise=False``)."""
+        npix = int(round(size / pixel_scale))
+        if noise:
+            return self._observe(self.sources, 6, npix, pixel_scale, subsample)
+        from ..data.pixels import PixelImage
+        img = self.pixel_truth(True, npix, pixel_scale, subsample)
+        return PixelImage(img, np.ones_like(img), pixel_scale)
+
+    # -- disk -------------------------------------------------------------------------------
+    def save(self, directory, figure=True, all_sources=True):
+        """Write the observations and the truth to ``directory`` (created if needed).
+
+        Files: ``images.ecsv`` (observed catalogue), ``true_images.ecsv``, ``images.cat``
+        (Lenstool-style ``#REFERENCE 3`` catalogue: id x y a b theta z mag), ``members.ecsv``,
+        ``sources.ecsv``, ``pixels.fits`` (extensions DATA, NOISE, TRUTH with a celestial WCS),
+        ``truth.json`` and, with ``figure``, ``field.png``. ``all_sources=False`` lists only the
+        modelling sources in ``sources.ecsv`` (placing the Ns - 3 others takes a finder set-up
+        each). Returns the list of paths.
+        """
+        from astropy.table import Table
+        from ..io import write_fits_map
+        from ..maps import Grid
+        os.makedirs(directory, exist_ok=True)
+        out = []
+
+        def p(name):
+            out.append(os.path.join(directory, name))
+            return out[-1]
+
+        self.images.write(p("images.ecsv"))
+        self.true_images.write(p("true_images.ecsv"))
+        _write_lenstool_cat(p("images.cat"), self.images, self.spec.ra, self.spec.dec)
+        mem = self.mass["members"]
+        _atomic_table(Table({"x": mem.x, "y": mem.y, "mag": mem.mag}), p("members.ecsv"))
+        cols = ("x", "y", "z", "mag", "r_eff", "n", "q", "phi")
+        srcs = self.sources if all_sources else self.modelling_sources
+        _atomic_table(Table({c: [getattr(s, c) for s in srcs] for c in cols}),
+                      p("sources.ecsv"))
+        grid = Grid(NPIX * PIXEL_SCALE, PIXEL_SCALE)
+        img = self.pixel_image
+        write_fits_map(p("pixels.fits"), {"DATA": img.data, "NOISE": img.noise,
+                                          "TRUTH": self.pixel_truth()}, grid, self.spec.ra,
+                       self.spec.dec, bunit={"DATA": "electron/s", "NOISE": "electron/s",
+                                             "TRUTH": "electron/s"},
+                       z_lens=self.spec.z_lens, overwrite=True)
+        truth = {"format": 1, "cluster": self.name, "seed": self.seed,
+                 "ellipticity": self.ellipticity, "params": {k: float(v) for k, v in
+                                                            self.truth["params"].items()}}
+        _atomic_text(p("truth.json"), json.dumps(truth, indent=1))
+        if figure:
+            self.plot(p("field.png"))
+        return out
+
+    def plot(self, path, z_s=None):
+        """A figure of the field: the observed image (asinh stretch), the critical curves of
+        the modelling redshifts and the observed image positions."""
+        from ..critical import critical_curves
+        from ..maps import Grid
+        from ..plotting import save_map_png
+        grid = Grid(NPIX * PIXEL_SCALE, PIXEL_SCALE)
+        z_s = z_s if z_s is not None else self.spec.z_toy[-1]
+        curves = critical_curves(self.mass, z_s, grid=Grid(80.0, 0.25))
+        img = np.arcsinh(self.pixel_image.data / 0.03)
+        save_map_png(path, img, grid, curves=curves, title=f"{self.spec.label}: data, critical "
+                     f"curves at z_s = {z_s}", label="asinh(S / 0.03 e-/s)", cmap="gray")
+        return path
+
     @property
     def truth(self):
         """Dict of the true parameters (``"<component>.<param>"``), cosmology and sources."""
@@ -174,3 +282,47 @@ def load(name, seed=0, ellipticity="one_minus_q", n_families=3):
         Number of modelling families (1 to 3).
     """
     return MockCluster(name, seed, ellipticity, n_families)
+
+
+def _atomic_text(path, text):
+    tmp = f"{path}.tmp"
+    with open(tmp, "w") as fh:
+        fh.write(text)
+    os.replace(tmp, path)
+
+
+def _atomic_table(table, path):
+    tmp = f"{path}.tmp.ecsv"
+    table.write(tmp, format="ascii.ecsv", overwrite=True)
+    os.replace(tmp, path)
+
+
+def _write_lenstool_cat(path, images, ra, dec):
+    """A Lenstool multiple-image catalogue (``#REFERENCE 3 ra dec``; id x y a b theta z mag)."""
+    lines = [f"#REFERENCE 3 {ra:.7f} {dec:.7f}"]
+    for f in images:
+        for i, x, y in zip(f.ids, f.x, f.y):
+            lines.append(f"{i} {x!r} {y!r} 0.1 0.1 0.0 {f.z!r} 0.0")
+    _atomic_text(path, "\n".join(lines) + "\n")
+
+
+def read(directory):
+    """Read back what :meth:`MockCluster.save` wrote: a dict with ``images`` (Images),
+    ``true_images``, ``members`` and ``sources`` (astropy Tables), ``pixel_image`` (PixelImage)
+    and ``truth`` (dict)."""
+    from astropy.io import fits
+    from astropy.table import Table
+    from ..data.pixels import PixelImage
+    d = os.fspath(directory)
+    if not os.path.isdir(d):
+        raise ValueError(f"no mock-cluster directory {d!r}")
+    with fits.open(os.path.join(d, "pixels.fits")) as hdul:
+        data = np.array(hdul["DATA"].data, dtype=float)
+        noise = np.array(hdul["NOISE"].data, dtype=float)
+    with open(os.path.join(d, "truth.json")) as fh:
+        truth = json.load(fh)
+    return {"images": Images.read(os.path.join(d, "images.ecsv")),
+            "true_images": Images.read(os.path.join(d, "true_images.ecsv")),
+            "members": Table.read(os.path.join(d, "members.ecsv"), format="ascii.ecsv"),
+            "sources": Table.read(os.path.join(d, "sources.ecsv"), format="ascii.ecsv"),
+            "pixel_image": PixelImage(data, noise, PIXEL_SCALE), "truth": truth}
