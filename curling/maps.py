@@ -22,6 +22,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ._validate import real as _real
+
 from .mass import MassModel
 
 __all__ = [
@@ -33,19 +35,6 @@ __all__ = [
 # ------------------------------------------------------------------------------------------
 # validation helpers
 # ------------------------------------------------------------------------------------------
-def _real(name, value, owner):
-    """``value`` as a finite float, else TypeError/ValueError naming the argument."""
-    if isinstance(value, (bool, np.bool_)) or isinstance(value, (str, bytes)):
-        raise TypeError(f"{owner}: {name} must be a real number, got {value!r}")
-    try:
-        v = float(value)
-    except (TypeError, ValueError):
-        raise TypeError(f"{owner}: {name} must be a real number, got {value!r}") from None
-    if not math.isfinite(v):
-        raise ValueError(f"{owner}: {name} must be finite, got {v}")
-    return v
-
-
 def _pair(name, value, owner):
     """A 2-tuple of finite floats (arcsec)."""
     try:

@@ -20,6 +20,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from ._validate import real as _finite
 from .cosmology import Cosmology
 from .kernels import dpie as _kdpie
 from .kernels import nfw as _knfw
@@ -122,16 +123,6 @@ def scaling_relation(mag, m_ref, sigma_ref, r_core_ref, r_cut_ref, alpha=4.0, be
 # ------------------------------------------------------------------------------------------
 # validation helpers
 # ------------------------------------------------------------------------------------------
-def _finite(name, value, owner):
-    try:
-        v = float(value)
-    except (TypeError, ValueError):
-        raise TypeError(f"{owner}: {name} must be a real number, got {value!r}") from None
-    if not math.isfinite(v):
-        raise ValueError(f"{owner}: {name} must be finite, got {v}")
-    return v
-
-
 def _radius(name, value, owner, allow_inf=False):
     """Split a radius into (float value, unit) with unit 'arcsec' or 'kpc'."""
     unit = "arcsec"

@@ -21,6 +21,8 @@ from collections.abc import Iterable
 from dataclasses import dataclass, field
 
 import numpy as np
+
+from ._validate import real as _real
 from scipy import special
 
 from .kernels import sersic as _ks
@@ -60,23 +62,6 @@ def flux_from_mag(mag, zero_point=ZERO_POINT):
     """
     zp = _real("zero_point", zero_point, "flux_from_mag")
     return 10.0 ** (-0.4 * (np.asarray(mag, dtype=float) - zp))
-
-
-def _real(name, value, owner, unit=None):
-    if unit is not None and hasattr(value, "unit"):
-        from astropy import units as u
-        try:
-            value = value.to_value(getattr(u, unit))
-        except u.UnitConversionError:
-            raise ValueError(f"{owner}: {name} must be in {unit}-compatible units, "
-                             f"got {value.unit}") from None
-    try:
-        v = float(value)
-    except (TypeError, ValueError):
-        raise TypeError(f"{owner}: {name} must be a real number, got {value!r}") from None
-    if not math.isfinite(v):
-        raise ValueError(f"{owner}: {name} must be finite, got {v}")
-    return v
 
 
 def _truncation(truncation, owner):
