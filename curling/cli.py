@@ -207,9 +207,72 @@ def _maps_run(args):
 
 
 # ------------------------------------------------------------------------------------------
+# curling simulate
+# ------------------------------------------------------------------------------------------
+def _simulate_arguments(p):
+    from .clusters import available
+
+    p.add_argument("cluster", metavar="CLUSTER", type=str.lower,
+                   help=f"mock cluster of the paper's Table 1, one of: {', '.join(available())}")
+    p.add_argument("--seed", type=_seed, default=0, metavar="N",
+                   help="seed (integer >= 0) of the members, the sources and the noise "
+                        "(default: 0); the same seed gives the same files")
+    p.add_argument("--out", type=Path, default=None, metavar="DIR",
+                   help="output directory, created if missing (default: ./curling-sim-CLUSTER)")
+    p.add_argument("--ellipticity", choices=("one_minus_q", "lenstool"), default="one_minus_q",
+                   help="reading of Table 1's ellipticities: 1 - b/a (the caption, default) or "
+                        "Lenstool's ellipticite")
+    p.add_argument("--modelling-only", action="store_true",
+                   help="list only the three modelling sources in sources.ecsv (skips placing "
+                        "the other Ns - 3 sources, which takes a few seconds each)")
+    p.add_argument("--full", action="store_true",
+                   help="also write the full simulation of all sources at 0.05\" over 180\" x "
+                        "180\" (3600 x 3600 pixels, about a minute) as full.fits")
+    p.add_argument("--no-figure", action="store_true", help="do not draw field.png")
+
+
+def _simulate_run(args):
+    from .clusters import available, load, spec
+    from .io.fits import write_fits_map
+    from .maps import Grid
+
+    t0 = time.perf_counter()
+    if args.cluster not in available():
+        raise CliError(f"unknown cluster {args.cluster!r}; available clusters: "
+                       f"{', '.join(available())}")
+    out = args.out if args.out is not None else Path(f"curling-sim-{args.cluster}")
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise CliError(f"cannot create the output directory {str(out)!r}: {exc}", 1) from None
+    c = load(args.cluster, seed=args.seed, ellipticity=args.ellipticity)
+    s = spec(args.cluster)
+    print(f"curling simulate: {s.label} (z = {s.z_lens}), seed {args.seed}")
+    files = c.save(out, figure=not args.no_figure, all_sources=not args.modelling_only)
+    if args.full:
+        t1 = time.perf_counter()
+        full = c.simulate_full()
+        path = out / "full.fits"
+        write_fits_map(path, {"DATA": full.data, "NOISE": full.noise},
+                       Grid(full.data.shape[1] * full.pixel_scale, full.pixel_scale), s.ra, s.dec,
+                       bunit={"DATA": "electron/s", "NOISE": "electron/s"}, z_lens=s.z_lens,
+                       overwrite=True)
+        files.append(str(path))
+        print(f"  full simulation {full.data.shape[1]} x {full.data.shape[0]} in "
+              f"{time.perf_counter() - t1:.1f} s")
+    for f in c.images:
+        print(f"  family {f.name}: z = {f.z:g}, {len(f)} observed images")
+    print("  files written:")
+    for f in files:
+        print(f"    {f}")
+    print(f"  done in {time.perf_counter() - t0:.2f} s")
+    return 0
+
+
+# ------------------------------------------------------------------------------------------
 # the registry and the entry point
 # ------------------------------------------------------------------------------------------
-#: name -> Subcommand; the lead adds simulate, fit, report, demo, bench here
+#: name -> Subcommand; fit, report, demo, bench come with the modelling issues
 SUBCOMMANDS = {
     "maps": Subcommand(
         help="convergence and magnification maps (FITS + PNG) of a mock cluster",
@@ -221,6 +284,14 @@ SUBCOMMANDS = {
                     "radius. Files: CLUSTER_zsZ_{kappa,mu,absmu}.fits and "
                     "CLUSTER_zsZ_{kappa,absmu}.png in DIR.",
         add_arguments=_maps_arguments, run=_maps_run),
+    "simulate": Subcommand(
+        help="simulate the observations of a mock cluster (catalogues, images, truth)",
+        description="Build one of the paper's mock clusters from a seed and write its observed "
+                    "point-image catalogue (ECSV and Lenstool format), the 400 x 400 JWST-like "
+                    "image at 0.18\" of the three modelling sources with its noise map and the "
+                    "noise-free truth (pixels.fits, with a sky WCS), the member and source "
+                    "catalogues, the true parameters (truth.json) and a figure of the field.",
+        add_arguments=_simulate_arguments, run=_simulate_run),
 }
 
 

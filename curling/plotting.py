@@ -33,6 +33,9 @@ _LABEL = {
 }
 
 
+_POINT_COLORS = ("#ff4040", "#ffb000", "#40a0ff", "#ff60ff", "#60ff60")
+
+
 def _pyplot():
     """``matplotlib.pyplot``, switching to the non-interactive Agg backend when there is no
     display (Linux without ``DISPLAY``/``WAYLAND_DISPLAY``) and no backend was chosen."""
@@ -65,7 +68,7 @@ def _families(curves, plane):
 
 
 def plot_map(data, grid, curves=None, caustics=None, log=False, ax=None, title=None, label=None,
-             cmap=None, vmin=None, vmax=None):
+             cmap=None, vmin=None, vmax=None, points=None):
     """Show a map North up, East left, with optional critical curves and caustics.
 
     Parameters
@@ -79,6 +82,8 @@ def plot_map(data, grid, curves=None, caustics=None, log=False, ax=None, title=N
     caustics : Caustics or sequence of (N, 2) arrays, optional
         Caustics (source-plane arcsec, drawn in the same frame) as dashed lines (tangential
         white, radial yellow).
+    points : dict of label -> (x array, y array), optional
+        Marker sets (arcsec), e.g. ``{"family 1": (x, y)}``, drawn as open circles.
     log : bool
         Logarithmic colour scale (non-positive and non-finite pixels are left blank).
     ax : matplotlib Axes, optional
@@ -131,6 +136,10 @@ def plot_map(data, grid, curves=None, caustics=None, log=False, ax=None, title=N
                 ax.plot(c[:, 0], c[:, 1], label=None if kind in drawn else _LABEL[kind],
                         **_STYLE[kind])
                 drawn.add(kind)
+    for k, (name, (px, py)) in enumerate((points or {}).items()):
+        ax.scatter(px, py, s=28, facecolors="none", edgecolors=_POINT_COLORS[k % len(_POINT_COLORS)],
+                   linewidths=1.0, label=name)
+        drawn.add(name)
     if drawn:
         ax.legend(loc="upper right", fontsize="x-small", framealpha=0.6)
     x0, x1, y0, y1 = grid.extent
@@ -145,7 +154,7 @@ def plot_map(data, grid, curves=None, caustics=None, log=False, ax=None, title=N
 
 
 def save_map_png(path, data, grid, curves=None, caustics=None, log=False, title=None, label=None,
-                 cmap=None, vmin=None, vmax=None, dpi=150, overwrite=True):
+                 cmap=None, vmin=None, vmax=None, dpi=150, overwrite=True, points=None):
     """Save :func:`plot_map` as a PNG, atomically (temporary file + ``os.replace``).
 
     Uses matplotlib's object API (no ``pyplot`` state, no display needed).
@@ -154,7 +163,7 @@ def save_map_png(path, data, grid, curves=None, caustics=None, log=False, title=
     ----------
     path : str or os.PathLike
         Output file (its directory must exist).
-    data, grid, curves, caustics, log, title, label, cmap, vmin, vmax
+    data, grid, curves, caustics, log, title, label, cmap, vmin, vmax, points
         As in :func:`plot_map`.
     dpi : float
         Resolution (dots per inch).
@@ -176,7 +185,7 @@ def save_map_png(path, data, grid, curves=None, caustics=None, log=False, title=
     FigureCanvasAgg(fig)
     ax = fig.add_subplot()
     plot_map(data, grid, curves=curves, caustics=caustics, log=log, ax=ax, title=title,
-             label=label, cmap=cmap, vmin=vmin, vmax=vmax)
+             label=label, cmap=cmap, vmin=vmin, vmax=vmax, points=points)
     fig.tight_layout()
     with atomic_write(path, overwrite=overwrite) as tmp:
         fig.savefig(tmp, format="png", dpi=dpi)

@@ -96,3 +96,16 @@ def test_every_option_has_a_help_text():
     for name, p in sub.choices.items():
         for action in p._actions:
             assert action.help, f"curling {name}: option {action.dest} has no help"
+
+
+def test_simulate_command(tmp_path, capsys):
+    from curling.cli import main
+    out = tmp_path / "sim"
+    assert main(["simulate", "macs1206", "--modelling-only", "--no-figure", "--out", str(out)]) == 0
+    for name in ("images.ecsv", "images.cat", "pixels.fits", "truth.json", "members.ecsv"):
+        assert (out / name).exists()
+    import curling
+    back = curling.clusters.read(out)
+    assert len(back["images"]) == 3 and back["pixel_image"].data.shape == (400, 400)
+    assert main(["simulate", "coma", "--out", str(out)]) == 2
+    assert "available clusters" in capsys.readouterr().err

@@ -110,3 +110,30 @@ def test_pixel_image_save_and_read_back(a2744, tmp_path):
     assert back["truth"]["params"]["halo1.sigma"] == 515.0
     with pytest.raises(ValueError, match="no mock-cluster directory"):
         curling.clusters.read(tmp_path / "nope")
+
+
+def test_images_sit_on_the_arc_peaks(a2744):
+    """The finder's images of each source coincide with the brightness peaks of its arcs in a
+    noise-free simulation (cut-outs of 0.03" pixels around each isolated image)."""
+    from curling.simulate import render
+    checked = 0
+    for src in a2744.modelling_sources:
+        sersic = src.sersic()
+        for k, (x, y, mu) in enumerate(zip(src.image_x, src.image_y, src.image_mu)):
+            others = np.hypot(np.delete(src.image_x, k) - x, np.delete(src.image_y, k) - y)
+            if abs(mu) < 0.3 or others.min() < 2.0 or max(abs(x), abs(y)) > 34:
+                continue
+            img = render(a2744.mass, [sersic], (61, 61), 0.03, center=(x, y), subsample=3)
+            i, j = np.unravel_index(np.argmax(img), img.shape)
+            px = x + (j - 30) * 0.03
+            py = y + (i - 30) * 0.03
+            assert np.hypot(px - x, py - y) < 0.05, (src.z, x, y, mu, px, py)
+            checked += 1
+    assert checked >= 5
+
+
+def test_source_behind_nothing_is_an_error(a2744):
+    from curling.simulate import render
+    bad = curling.Sersic(0.0, 0.0, 25.0, 0.5, 1.0, 0.8, 0.0, 0.3)  # z below the lens (0.4)
+    with pytest.raises(ValueError, match="z_s must be > z_lens"):
+        render(a2744.mass, [bad], (10, 10), 0.18)

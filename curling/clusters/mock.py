@@ -254,9 +254,19 @@ class MockCluster:
         z_s = z_s if z_s is not None else self.spec.z_toy[-1]
         curves = critical_curves(self.mass, z_s, grid=Grid(80.0, 0.25))
         img = np.arcsinh(self.pixel_image.data / 0.03)
+        points = {f"family {f.name} (z = {f.z:g})": (f.x, f.y) for f in self.images}
         save_map_png(path, img, grid, curves=curves, title=f"{self.spec.label}: data, critical "
-                     f"curves at z_s = {z_s}", label="asinh(S / 0.03 e-/s)", cmap="gray")
+                     f"curves at z_s = {z_s}", label="asinh(S / 0.03 e-/s)", cmap="gray",
+                     points=points)
         return path
+
+    def true_maps(self, z_s=10.0, npix=NPIX, pixel_scale=PIXEL_SCALE):
+        """True convergence and signed magnification maps (dict of 2-D arrays) on the
+        modelling field for a source at ``z_s`` (default 10, the paper's magnification maps)."""
+        from ..maps import Grid, convergence, magnification
+        grid = Grid(npix * pixel_scale, pixel_scale)
+        return {"kappa": convergence(self.mass, grid, z_s), "mu": magnification(self.mass, grid, z_s),
+                "grid": grid}
 
     @property
     def truth(self):
