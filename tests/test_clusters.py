@@ -105,6 +105,10 @@ def test_pixel_image_save_and_read_back(a2744, tmp_path):
                                                       "truth.json"}
     back = curling.clusters.read(tmp_path)
     assert np.array_equal(back["pixel_image"].data, img.data)
+    spec = curling.clusters.spec("a2744")
+    cat = curling.io.read_images(tmp_path / "images.cat", reference=(spec.ra, spec.dec))
+    for f, g in zip(cat, a2744.images):
+        assert np.array_equal(f.x, g.x) and np.array_equal(f.y, g.y) and f.z == g.z
     for f, g in zip(back["images"], a2744.images):
         assert np.array_equal(f.x, g.x) and f.z == g.z
     assert back["truth"]["params"]["halo1.sigma"] == 515.0

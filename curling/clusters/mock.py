@@ -212,6 +212,7 @@ class MockCluster:
         """
         from astropy.table import Table
         from ..io import write_fits_map
+        from ..io.lenstool import write_images
         from ..maps import Grid
         os.makedirs(directory, exist_ok=True)
         out = []
@@ -222,7 +223,7 @@ class MockCluster:
 
         self.images.write(p("images.ecsv"))
         self.true_images.write(p("true_images.ecsv"))
-        _write_lenstool_cat(p("images.cat"), self.images, self.spec.ra, self.spec.dec)
+        write_images(p("images.cat"), self.images, reference=(self.spec.ra, self.spec.dec))
         mem = self.mass["members"]
         _atomic_table(Table({"x": mem.x, "y": mem.y, "mag": mem.mag}), p("members.ecsv"))
         cols = ("x", "y", "z", "mag", "r_eff", "n", "q", "phi")
@@ -305,15 +306,6 @@ def _atomic_table(table, path):
     tmp = f"{path}.tmp.ecsv"
     table.write(tmp, format="ascii.ecsv", overwrite=True)
     os.replace(tmp, path)
-
-
-def _write_lenstool_cat(path, images, ra, dec):
-    """A Lenstool multiple-image catalogue (``#REFERENCE 3 ra dec``; id x y a b theta z mag)."""
-    lines = [f"#REFERENCE 3 {ra:.7f} {dec:.7f}"]
-    for f in images:
-        for i, x, y in zip(f.ids, f.x, f.y):
-            lines.append(f"{i} {x!r} {y!r} 0.1 0.1 0.0 {f.z!r} 0.0")
-    _atomic_text(path, "\n".join(lines) + "\n")
 
 
 def read(directory):
