@@ -14,8 +14,11 @@ import pytest
 _here = pathlib.Path(__file__).parent
 if "NUMBA_CACHE_DIR" not in os.environ:
     h = hashlib.sha1()
-    for p in sorted((_here / "curling" / "kernels").glob("*.py")):
-        h.update(p.read_bytes())
+    # every module with Numba-compiled code (kernels and the compiled loops that call them)
+    for p in sorted((_here / "curling").rglob("*.py")):
+        text = p.read_bytes()
+        if b"_jit import" in text or p.parent.name == "kernels":
+            h.update(text)
     os.environ["NUMBA_CACHE_DIR"] = str(_here / ".numba_cache" / h.hexdigest()[:12])
 
 

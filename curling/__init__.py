@@ -15,12 +15,15 @@ from .maps import Grid
 from .sources import Sersic, SersicPack
 from .data.pixels import PixelImage
 from .critical import caustics, critical_curves, einstein_radius
-from . import clusters, maps, critical, io, simulate
+from .model import Model
+from .parameters import LogUniform, Normal, ParameterSpace, Uniform, paper_priors
+from . import clusters, maps, critical, io, simulate, plugins, likelihoods
 
 __all__ = [
     "Cosmology", "MassModel", "DPIE", "Members", "Shear", "NFW",
     "ellipticity_from_axis_ratio", "axis_ratio_from_ellipticity", "ellipticity_from_one_minus_q",
     "ImageFinder", "ImageSet", "Family", "Images", "Grid", "critical_curves", "caustics",
     "einstein_radius", "Sersic", "SersicPack", "PixelImage", "clusters", "maps", "critical",
-    "io", "simulate", "__version__",
+    "io", "simulate", "Model", "ParameterSpace", "Uniform", "Normal", "LogUniform",
+    "paper_priors", "plugins", "likelihoods", "__version__",
 ]

@@ -1,0 +1,11 @@
+"""Likelihoods of lens models (SPEC 5): ``image_plane``, ``source_plane`` and plugins.
+
+Built-ins are registered through the entry-point group ``curling.likelihoods`` like third-party
+plugins; :func:`curling.plugins.get_likelihood` resolves names. The pixelated likelihood
+(``pixelated``) is built on the same protocol (:mod:`curling.likelihoods.base`).
+"""
+from .base import Likelihood, ModelContext, State
+from .image_plane import ImagePlane
+from .source_plane import SourcePlane
+
+__all__ = ["Likelihood", "ModelContext", "State", "ImagePlane", "SourcePlane"]

@@ -1,0 +1,507 @@
+"""Image-plane likelihood (Lenstool ``forme -1``, paper Eq. 12; SPEC 5, docs/likelihoods.md).
+
+For each family the model source ``beta_bar`` is the unweighted barycentre of the observed images
+mapped to the source plane. Each observed image ``theta_j`` is paired with the predicted image
+reached by a *local* Newton solve of ``theta - f alpha(theta) = beta_bar`` started at
+``theta_j`` (``f = D_ls/D_s``). The solve is accepted only if it converges (source-plane residual
+below ``tol``) within the search radius
+
+    R_j = max(0.7 |beta_bar - beta_j| |mu_j|, 2 |A_j^-1 (beta_bar - beta_j)|, r_floor)
+
+of the observed position, optionally capped at ``dmin_factor * d_min`` (``d_min`` the smallest
+separation within the family; Lenstool's triangle size is ``min(0.7 |dbeta| |mu|, 0.4 d_min)``).
+Differences from a literal reading of Lenstool, and why:
+
+* the term ``2 |A_j^-1 (beta_bar - beta_j)|`` (twice the linearised distance to the solution) is
+  added to Lenstool's heuristic ``0.7 |dbeta| |mu|``, which alone is smaller than the distance to
+  the exact counterpart wherever the other eigenvalue of A exceeds 0.7 (e.g. the radial one near
+  an isothermal Einstein ring) and would reject the true model;
+* the ``0.4 d_min`` cap is off by default (``dmin_factor=None``): on the A2744-like mock (seed 0,
+  0.1" noise) the true model's counterpart of image 1a lies 0.53" from it while d_min = 0.71"
+  (a pair straddling a critical line), so the cap rejects the truth. ``dmin_factor=0.4`` restores
+  Lenstool's cap (with a factor < 0.5 the pairing is one-to-one by geometry).
+
+Pairing is one-to-one: two observed images whose solves reach the same predicted image (closer
+than ``match``) leave one of them without a counterpart.
+
+The local solve is a damped Newton iteration: the Newton step, capped at a trust length (initially
+``R_j``), is taken only if it lowers the source-plane residual ``|beta(theta) - beta_bar|``;
+otherwise the trust length is halved (after a success it may double, up to ``R_j``). Near a
+critical line the plain Newton step overshoots to another image; the damping keeps the solve on
+the branch of the observed image. Only the converged solution must lie within ``R_j``.
+
+``chi2 = sum_j |theta_j - theta_pred_j|^2 / sigma_j^2``; ``lnL = -0.5 (chi2 + lhood0)``,
+``lhood0 = sum_j ln(4 pi^2 sigma_j^4)``.
+
+Policies for images that are not reproduced:
+
+* ``"lenstool"`` (default): extra predicted images are ignored; an observed image without an
+  accepted counterpart rejects the model (``lnL = -inf``).
+* ``"strict"``: in addition, the global :class:`~curling.images.ImageFinder` is run for the
+  proposed model and each family's ``beta_bar``; every predicted image with ``|mu| >=
+  mu_threshold`` inside the field (``|x|, |y| <= field``) that is not one of the paired
+  predictions adds ``extra_chi2`` to chi2 (``inf`` rejects). This builds a new finder per call
+  and family (the full model on an adaptive mesh): seconds per call with hundreds of members,
+  for checks of final models, not for sampling.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from ..data.images import Images
+from ..kernels._jit import jit
+from ..kernels.dpie import deflection_dpie_serial, hessian_dpie_serial
+from .base import LN_4PI2, Likelihood
+
+__all__ = ["ImagePlane", "POLICIES", "image_plane_solve"]
+
+POLICIES = ("lenstool", "strict")
+
+
+@jit
+def _defl(x, y, P, ax, ay):
+    deflection_dpie_serial(x, y, P[0], P[1], P[2], P[3], P[4], P[5], P[6], P[7], ax, ay)
+
+
+@jit
+def _hess(x, y, P, hxx, hxy, hyy):
+    hessian_dpie_serial(x, y, P[0], P[1], P[2], P[3], P[4], P[5], P[6], P[7], hxx, hxy, hyy)
+
+
+@jit
+def image_plane_solve(x, y, fam, nfam, f_fam, ax0, ay0, hxx0, hxy0, hyy0, pfix, pfree, tol,
+                      maxiter, dcap, r_floor, match, xp, yp):
+    """The local solves of the image-plane likelihood for an all-dPIE model (one compiled call).
+
+    Parameters
+    ----------
+    x, y : float64 (n,), arcsec
+        Observed images; ``fam`` (int64, n) their family index (0..nfam-1).
+    f_fam : float64 (nfam,)
+        D_ls/D_s per family.
+    ax0, ay0, hxx0, hxy0, hyy0 : float64 (n,)
+        Fixed-part deflection (arcsec) and Hessian at the observed images, D_ls/D_s = 1.
+    pfix, pfree : float64 (8, m)
+        dPIE struct of arrays (rows ``x0, y0, cos_t, sin_t, eps, a, s, b0``) of the fixed part
+        and of the free part.
+    tol, r_floor, match : float, arcsec
+    maxiter : int
+    dcap : float64 (n,), arcsec
+        Cap of each search radius (inf for none).
+    xp, yp : float64 (n,), arcsec
+        Output: predicted counterparts (NaN when none was accepted).
+
+    Returns
+    -------
+    int : number of observed images without an accepted counterpart.
+    """
+    n = x.size
+    ax = ax0.copy()
+    ay = ay0.copy()
+    hxx = hxx0.copy()
+    hxy = hxy0.copy()
+    hyy = hyy0.copy()
+    _defl(x, y, pfree, ax, ay)
+    _hess(x, y, pfree, hxx, hxy, hyy)
+    bbx = np.zeros(nfam)
+    bby = np.zeros(nfam)
+    cnt = np.zeros(nfam)
+    for i in range(n):
+        k = fam[i]
+        f = f_fam[k]
+        bbx[k] += x[i] - f * ax[i]
+        bby[k] += y[i] - f * ay[i]
+        cnt[k] += 1.0
+    for k in range(nfam):
+        bbx[k] /= cnt[k]
+        bby[k] /= cnt[k]
+    # damped Newton: a step (capped at the trust length) is taken only if it lowers the
+    # source-plane residual, otherwise the trust length is halved. Iterations are vectorised
+    # over all images still active (one kernel call per quantity and iteration: the per-lens
+    # cost of a call dominates for a few points). The first Jacobian is the cached one.
+    rad = np.empty(n)
+    trust = np.empty(n)
+    cx = x.copy()
+    cy = y.copy()
+    rxc = np.empty(n)
+    ryc = np.empty(n)
+    resc = np.empty(n)
+    dxs = np.zeros(n)
+    dys = np.zeros(n)
+    ok = np.zeros(n, np.bool_)
+    alive = np.zeros(n, np.bool_)
+    for i in range(n):
+        k = fam[i]
+        f = f_fam[k]
+        rx = bbx[k] - (x[i] - f * ax[i])
+        ry = bby[k] - (y[i] - f * ay[i])
+        a11 = 1.0 - f * hxx[i]
+        a22 = 1.0 - f * hyy[i]
+        a12 = -f * hxy[i]
+        det = a11 * a22 - a12 * a12
+        dx = (a22 * rx - a12 * ry) / det
+        dy = (a11 * ry - a12 * rx) / det
+        res = math.sqrt(rx * rx + ry * ry)
+        r = max(0.7 * res / abs(det), 2.0 * math.sqrt(dx * dx + dy * dy), r_floor)
+        if not math.isfinite(r):
+            r = math.inf
+        rad[i] = min(r, dcap[i])
+        trust[i] = rad[i]
+        dxs[i] = dx
+        dys[i] = dy
+        rxc[i] = rx
+        ryc[i] = ry
+        resc[i] = res
+        if res < tol:
+            ok[i] = True
+        elif math.isfinite(dx) and math.isfinite(dy):
+            alive[i] = True
+    px = np.empty(n)
+    py = np.empty(n)
+    plen = np.empty(n)
+    for _ in range(maxiter):
+        m = 0
+        for i in range(n):
+            if alive[i]:
+                m += 1
+        if m == 0:
+            break
+        idx = np.empty(m, np.int64)
+        xa = np.empty(m)
+        ya = np.empty(m)
+        j = 0
+        for i in range(n):
+            if alive[i]:
+                step = math.sqrt(dxs[i] * dxs[i] + dys[i] * dys[i])
+                sc = trust[i] / step if step > trust[i] else 1.0
+                px[i] = cx[i] + sc * dxs[i]
+                py[i] = cy[i] + sc * dys[i]
+                plen[i] = min(step, trust[i])
+                idx[j] = i
+                xa[j] = px[i]
+                ya[j] = py[i]
+                j += 1
+        a1 = np.zeros(m)
+        a2 = np.zeros(m)
+        _defl(xa, ya, pfix, a1, a2)
+        _defl(xa, ya, pfree, a1, a2)
+        mm = 0
+        for j in range(m):
+            i = idx[j]
+            f = f_fam[fam[i]]
+            rx = bbx[fam[i]] - (xa[j] - f * a1[j])
+            ry = bby[fam[i]] - (ya[j] - f * a2[j])
+            res = math.sqrt(rx * rx + ry * ry)
+            if res < tol:
+                cx[i] = px[i]
+                cy[i] = py[i]
+                ok[i] = True
+                alive[i] = False
+            elif res < resc[i]:
+                cx[i] = px[i]
+                cy[i] = py[i]
+                rxc[i] = rx
+                ryc[i] = ry
+                resc[i] = res
+                trust[i] = min(rad[i], max(trust[i], 2.0 * plen[i]))
+                mm += 1
+                idx[j] = -1 - i  # accepted: needs a new Jacobian
+            else:
+                trust[i] = 0.5 * plen[i]
+                if trust[i] < 1e-12:
+                    alive[i] = False
+        if mm == 0:
+            continue
+        idx2 = np.empty(mm, np.int64)
+        xb = np.empty(mm)
+        yb = np.empty(mm)
+        q = 0
+        for j in range(m):
+            if idx[j] < 0:
+                i = -1 - idx[j]
+                idx2[q] = i
+                xb[q] = cx[i]
+                yb[q] = cy[i]
+                q += 1
+        h1 = np.zeros(mm)
+        h2 = np.zeros(mm)
+        h3 = np.zeros(mm)
+        _hess(xb, yb, pfix, h1, h2, h3)
+        _hess(xb, yb, pfree, h1, h2, h3)
+        for q in range(mm):
+            i = idx2[q]
+            f = f_fam[fam[i]]
+            a11 = 1.0 - f * h1[q]
+            a22 = 1.0 - f * h3[q]
+            a12 = -f * h2[q]
+            det = a11 * a22 - a12 * a12
+            dxs[i] = (a22 * rxc[i] - a12 * ryc[i]) / det
+            dys[i] = (a11 * ryc[i] - a12 * rxc[i]) / det
+            if not (math.isfinite(dxs[i]) and math.isfinite(dys[i])):
+                alive[i] = False
+    missing = 0
+    for i in range(n):
+        ddx = cx[i] - x[i]
+        ddy = cy[i] - y[i]
+        if ok[i] and ddx * ddx + ddy * ddy <= rad[i] * rad[i]:
+            xp[i] = cx[i]
+            yp[i] = cy[i]
+        else:
+            xp[i] = math.nan
+            yp[i] = math.nan
+            missing += 1
+    # one-to-one: a later image reaching the same prediction as an earlier one has none
+    for i in range(n):
+        if xp[i] != xp[i]:
+            continue
+        for j in range(i + 1, n):
+            if fam[j] == fam[i] and xp[j] == xp[j]:
+                if math.hypot(xp[i] - xp[j], yp[i] - yp[j]) < match:
+                    xp[j] = math.nan
+                    yp[j] = math.nan
+                    missing += 1
+    return missing
+
+
+class ImagePlane(Likelihood):
+    """Lenstool's image-plane chi2 with local solves (``forme -1``).
+
+    Parameters
+    ----------
+    images : curling.Images
+        Observed families.
+    policy : {"lenstool", "strict"}
+        What happens to images that are not reproduced (module docstring).
+    tol : float, arcsec
+        Source-plane residual at which a local solve has converged (default 1e-10).
+    maxiter : int
+        Damped Newton iterations of the local solves (default 50).
+    dmin_factor : float or None
+        Cap of the search radius in units of the family's smallest image separation (Lenstool:
+        0.4); None (default) for no cap (module docstring).
+    r_floor : float, arcsec
+        Smallest search radius (default 1e-6; round-off of a perfect model).
+    mu_threshold : float
+        ``strict`` only: |mu| above which an unpaired predicted image is penalised (default 0.1,
+        the observed catalogue's limit of the mock clusters).
+    field : float, arcsec
+        ``strict`` only: half-width of the observed field (default 36, the 72" field).
+    extra_chi2 : float
+        ``strict`` only: chi2 added per unpaired bright image (default 100; ``inf`` rejects).
+    match : float, arcsec
+        Distance below which two predictions are the same image (one-to-one pairing) and, for
+        ``strict``, a finder image is a paired prediction (default 1e-4).
+    """
+
+    name = "image_plane"
+
+    def __init__(self, images, policy="lenstool", tol=1e-10, maxiter=50, dmin_factor=None,
+                 r_floor=1e-6, mu_threshold=0.1, field=36.0, extra_chi2=100.0, match=1e-4):
+        if not isinstance(images, Images):
+            raise TypeError(f"image_plane: images must be a curling.Images catalogue, got "
+                            f"{type(images).__name__}")
+        if policy not in POLICIES:
+            raise ValueError(f"image_plane: policy must be one of {POLICIES}, got {policy!r}")
+        for nm, v in (("tol", tol), ("r_floor", r_floor), ("field", field), ("match", match)):
+            if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
+                raise ValueError(f"image_plane: {nm} must be a positive number (arcsec), got {v!r}")
+        if not (isinstance(maxiter, int) and maxiter >= 1):
+            raise ValueError(f"image_plane: maxiter must be an integer >= 1, got {maxiter!r}")
+        if dmin_factor is not None and not (isinstance(dmin_factor, (int, float))
+                                            and 0 < dmin_factor < math.inf):
+            raise ValueError(f"image_plane: dmin_factor must be None or a positive number, got "
+                             f"{dmin_factor!r}")
+        if not (mu_threshold >= 0):
+            raise ValueError(f"image_plane: mu_threshold must be >= 0, got {mu_threshold!r}")
+        if not (extra_chi2 >= 0):
+            raise ValueError(f"image_plane: extra_chi2 must be >= 0 (or inf), got {extra_chi2!r}")
+        self.images = images
+        self.policy = policy
+        self.tol, self.maxiter, self.r_floor = float(tol), int(maxiter), float(r_floor)
+        self.mu_threshold, self.field = float(mu_threshold), float(field)
+        self.extra_chi2, self.match = float(extra_chi2), float(match)
+        self.nuisance = {}
+        fams = images.families
+        self.redshifts = np.array([f.z for f in fams], dtype=float)
+        self.x = np.ascontiguousarray(np.concatenate([f.x for f in fams]))
+        self.y = np.ascontiguousarray(np.concatenate([f.y for f in fams]))
+        self.sigma = np.ascontiguousarray(np.concatenate([f.sigma for f in fams]))
+        counts = np.array([len(f) for f in fams])
+        self.start = np.concatenate([[0], np.cumsum(counts)]).astype(np.int64)
+        #: family index of each image
+        self.fam = np.repeat(np.arange(len(fams)), counts)
+        self._counts = counts.astype(float)
+        dmin = []
+        for f in fams:
+            d = np.hypot(f.x[:, None] - f.x[None, :], f.y[:, None] - f.y[None, :])
+            d[np.diag_indices_from(d)] = np.inf
+            dmin.append(d.min())
+        self.d_min = np.array(dmin)
+        self.dmin_factor = dmin_factor
+        self._dcap = (np.full(self.x.size, np.inf) if dmin_factor is None
+                      else float(dmin_factor) * self.d_min[self.fam])
+        pairs = [(i, j) for k in range(len(fams)) for i in range(self.start[k], self.start[k + 1])
+                 for j in range(i + 1, self.start[k + 1])]
+        self._pi = np.array([p[0] for p in pairs], dtype=np.int64)
+        self._pj = np.array([p[1] for p in pairs], dtype=np.int64)
+        self._inv_s2 = 1.0 / self.sigma ** 2
+        self.lhood0 = float(np.sum(LN_4PI2 + 4.0 * np.log(self.sigma)))
+        self._cache = None
+        self._fast = None
+
+    def setup(self, context):
+        """Cache the fixed deflection and Hessian at the observed images."""
+        bad = [f.name for f in self.images if not f.z > context.z_lens]
+        if bad:
+            raise ValueError(f"image_plane: families {bad} have z <= z_lens = {context.z_lens}")
+        fast = context.fast
+        self._cache = fast.at(self.x, self.y, hessian=True)
+        self._fast = fast
+        #: all-dPIE models use one compiled call per likelihood evaluation
+        self._compiled = fast.kinds <= {"dpie"}
+        if self._compiled:
+            self._pfix = fast.fixed_pack_array("dpie")
+            self._pfree = fast.pack_array("dpie")
+            self._xp = np.empty(self.x.size)
+            self._yp = np.empty(self.x.size)
+            self._nfam = len(self.redshifts)
+
+    # -- the local solves -------------------------------------------------------------------
+    def _solve_compiled(self, state):
+        c = self._cache
+        return image_plane_solve(self.x, self.y, self.fam, self._nfam, state.dls_ds, c.ax0, c.ay0,
+                                 c.hxx0, c.hxy0, c.hyy0, self._pfix, self._pfree, self.tol,
+                                 self.maxiter, self._dcap, self.r_floor, self.match, self._xp,
+                                 self._yp)
+
+    def predict(self, state):
+        """Predicted counterparts ``(xp, yp)`` (arcsec; NaN where none was accepted) of the
+        observed images, in catalogue order."""
+        if self._compiled:
+            self._solve_compiled(state)
+            return self._xp.copy(), self._yp.copy()
+        return self._predict_python(state)[:2]
+
+    def _predict_python(self, state):
+        """The same damped Newton solves as :func:`image_plane_solve`, in NumPy (any profile).
+
+        Returns
+        -------
+        xp, yp : arrays (n,), arcsec
+            Predicted positions (NaN where no counterpart was accepted).
+        bbx, bby : arrays (nfam,), arcsec
+            The model sources (barycentres).
+        """
+        c = self._cache
+        packs = state.packs
+        fi = state.dls_ds[self.fam]
+        ax, ay = c.deflection1(packs)
+        hxx, hxy, hyy = c.hessian1(packs)
+        x0, y0 = self.x, self.y
+        bx = x0 - fi * ax
+        by = y0 - fi * ay
+        bbx = np.bincount(self.fam, bx, minlength=len(self.redshifts)) / self._counts
+        bby = np.bincount(self.fam, by, minlength=len(self.redshifts)) / self._counts
+        rx = bbx[self.fam] - bx
+        ry = bby[self.fam] - by
+        a11, a22, a12 = 1.0 - fi * hxx, 1.0 - fi * hyy, -fi * hxy
+        det = a11 * a22 - a12 * a12
+        with np.errstate(divide="ignore", invalid="ignore"):
+            dx = (a22 * rx - a12 * ry) / det
+            dy = (a11 * ry - a12 * rx) / det
+            res = np.hypot(rx, ry)
+            rad = np.maximum(np.maximum(0.7 * res / np.abs(det), 2.0 * np.hypot(dx, dy)),
+                             self.r_floor)
+        rad = np.minimum(np.where(np.isfinite(rad), rad, np.inf), self._dcap)
+        trust = rad.copy()
+        cx, cy = x0.copy(), y0.copy()
+        ok = res < self.tol
+        alive = ~ok & np.isfinite(dx) & np.isfinite(dy)
+        fast = self._fast
+        for _ in range(self.maxiter):
+            idx = np.flatnonzero(alive)
+            if idx.size == 0:
+                break
+            step = np.hypot(dx[idx], dy[idx])
+            sc = np.where(step > trust[idx], trust[idx] / step, 1.0)
+            plen = np.minimum(step, trust[idx])
+            xa = cx[idx] + sc * dx[idx]
+            ya = cy[idx] + sc * dy[idx]
+            f = fi[idx]
+            a1, a2 = fast.deflection1(xa, ya, packs)
+            rxn = bbx[self.fam[idx]] - (xa - f * a1)
+            ryn = bby[self.fam[idx]] - (ya - f * a2)
+            rn = np.hypot(rxn, ryn)
+            done = rn < self.tol
+            better = ~done & (rn < res[idx])
+            worse = ~done & ~better
+            move = done | better
+            cx[idx[move]] = xa[move]
+            cy[idx[move]] = ya[move]
+            ok[idx[done]] = True
+            alive[idx[done]] = False
+            ib = idx[better]
+            rx[ib], ry[ib], res[ib] = rxn[better], ryn[better], rn[better]
+            trust[ib] = np.minimum(rad[ib], np.maximum(trust[ib], 2.0 * plen[better]))
+            iw = idx[worse]
+            trust[iw] = 0.5 * plen[worse]
+            alive[iw[trust[iw] < 1e-12]] = False
+            if ib.size:
+                h1, h2, h3 = fast.hessian1(np.ascontiguousarray(cx[ib]),
+                                           np.ascontiguousarray(cy[ib]), packs)
+                f = fi[ib]
+                b11, b22, b12 = 1.0 - f * h1, 1.0 - f * h3, -f * h2
+                dt = b11 * b22 - b12 * b12
+                with np.errstate(divide="ignore", invalid="ignore"):
+                    dx[ib] = (b22 * rx[ib] - b12 * ry[ib]) / dt
+                    dy[ib] = (b11 * ry[ib] - b12 * rx[ib]) / dt
+                bad = ~(np.isfinite(dx[ib]) & np.isfinite(dy[ib]))
+                alive[ib[bad]] = False
+        ok &= np.hypot(cx - x0, cy - y0) <= rad
+        xp = np.where(ok, cx, np.nan)
+        yp = np.where(ok, cy, np.nan)
+        same = np.hypot(xp[self._pi] - xp[self._pj], yp[self._pi] - yp[self._pj]) < self.match
+        # in order: a later image reaching an earlier one's prediction has none
+        for i, j in zip(self._pi[same], self._pj[same]):
+            if np.isfinite(xp[i]):
+                xp[j] = yp[j] = np.nan
+        return xp, yp, bbx, bby
+
+    def chi2(self, state):
+        """chi2 of the paired images (inf when an observed image has no counterpart)."""
+        if self._compiled and self.policy == "lenstool":
+            if self._solve_compiled(state):
+                return math.inf
+            xp, yp = self._xp, self._yp
+        else:
+            xp, yp, bbx, bby = self._predict_python(state)
+            if np.isnan(xp).any():
+                return math.inf
+        chi2 = float(np.dot((xp - self.x) ** 2 + (yp - self.y) ** 2, self._inv_s2))
+        if self.policy == "strict":
+            chi2 += self._extra(state, xp, yp, bbx, bby)
+        return chi2
+
+    def _extra(self, state, xp, yp, bbx, bby):
+        model = state.mass_model()
+        add = 0.0
+        for k in range(len(self.redshifts)):
+            finder = model.image_finder(dls_ds=float(state.dls_ds[k]))
+            found = finder.find(bbx[k], bby[k])[0]
+            sel = slice(self.start[k], self.start[k + 1])
+            px, py = xp[sel], yp[sel]
+            for x, y, mu in zip(found.x, found.y, found.mu):
+                if abs(mu) < self.mu_threshold or abs(x) > self.field or abs(y) > self.field:
+                    continue
+                if np.min(np.hypot(px - x, py - y)) > self.match:
+                    add += self.extra_chi2
+        return add
+
+    def log_likelihood(self, state):
+        """``-0.5 (chi2 + lhood0)`` (``-inf`` for a missing image)."""
+        c2 = self.chi2(state)
+        if c2 == math.inf:
+            return -math.inf
+        return -0.5 * (c2 + self.lhood0)

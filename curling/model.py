@@ -1,0 +1,265 @@
+"""The Model: mass model + likelihoods + parameter space (STYLE: ``Model.log_prob(theta)``).
+
+``log_prob(theta) = log_prior(theta) + sum_k log_likelihood_k(theta)`` (the likelihoods are
+independent data sets: their log-likelihoods add). A sampled cosmology ``(omega_m, w)`` changes
+only the distance ratios ``D_ls/D_s`` (flat stays flat); the kpc -> arcsec conversion of the radii
+is fixed by the mass model's fiducial cosmology (SPEC 1, 3).
+"""
+from __future__ import annotations
+
+import inspect
+import math
+from collections.abc import Mapping
+
+import numpy as np
+
+from .cosmology import dls_ds_fast
+from .fastmass import FastMass
+from .likelihoods.base import ModelContext, State
+from .mass import MassModel
+from .parameters import ParameterSpace, Prior, paper_priors
+from . import plugins
+
+__all__ = ["Model", "COSMOLOGY_PARAMS"]
+
+#: the sampleable cosmological parameters
+COSMOLOGY_PARAMS = ("cosmology.omega_m", "cosmology.w")
+
+
+def _likelihood_items(likelihoods):
+    if isinstance(likelihoods, (str, tuple)) or hasattr(likelihoods, "log_likelihood"):
+        likelihoods = [likelihoods]
+    if isinstance(likelihoods, Mapping):
+        return [(k, v) for k, v in likelihoods.items()]
+    out = []
+    for item in likelihoods:
+        if isinstance(item, tuple):
+            if len(item) != 2 or not isinstance(item[1], Mapping):
+                raise TypeError(f"a likelihood given as a tuple must be (name, options dict), got "
+                                f"{item!r}")
+            out.append(item)
+        else:
+            out.append((item, {}))
+    if not out:
+        raise ValueError("likelihoods: give at least one likelihood")
+    return out
+
+
+class Model:
+    """A lens model ready for sampling.
+
+    Parameters
+    ----------
+    mass : MassModel
+        The mass model; its parameter values are the fixed values of everything not free.
+    likelihoods : str, object, (name, options) or a list (or dict name -> options) of these
+        Each a registered name (:func:`curling.plugins.available_likelihoods`) with its options,
+        a likelihood class or an instance. Their log-likelihoods add.
+    priors : mapping ``{name: Prior}``
+        The free parameters (``"<component>.<param>"``, ``"cosmology.omega_m"``,
+        ``"cosmology.w"``) and their priors, in the order of theta. Likelihood nuisance parameters
+        are appended with the priors the likelihoods declare unless given here.
+
+    Notes
+    -----
+    A free ``cosmology.*`` parameter requires a flat w CDM fiducial cosmology (``omega_k = 0``,
+    ``wa = 0``): the distance ratios are then computed by ``dls_ds_fast`` (about 2 microseconds
+    for all sources). Parameter values outside a profile's domain (e.g. ``r_core >= r_cut``) give
+    ``log_likelihood = -inf``.
+    """
+
+    def __init__(self, mass, likelihoods, priors):
+        if not isinstance(mass, MassModel):
+            raise TypeError(f"mass must be a curling.MassModel, got {type(mass).__name__}")
+        if not isinstance(priors, Mapping):
+            raise TypeError(f"priors must be a mapping {{name: Prior}}, got {type(priors).__name__}")
+        self.mass = mass
+        priors = dict(priors)
+        for n in priors:
+            comp, _, par = str(n).partition(".")
+            if comp == "cosmology":
+                if n not in COSMOLOGY_PARAMS:
+                    raise ValueError(f"unknown cosmological parameter {n!r}; free cosmology: "
+                                     f"{list(COSMOLOGY_PARAMS)}")
+            elif comp in mass.names:
+                if par not in mass[comp].param_names:
+                    raise ValueError(f"unknown parameter {n!r}; {comp} has "
+                                     f"{list(mass[comp].param_names)}")
+        self.likelihoods = tuple(plugins.get_likelihood(obj, opts)
+                                 for obj, opts in _likelihood_items(likelihoods))
+        names = [lk.name for lk in self.likelihoods]
+        mass_names = [n for n in priors if n.partition(".")[0] in mass.names]
+        self.fast = FastMass(mass, mass_names)
+        provisional = tuple(priors)
+        context = ModelContext(mass, provisional, self.fast)
+        for lk in self.likelihoods:
+            lk.setup(context)
+            for k, p in dict(getattr(lk, "nuisance", {}) or {}).items():
+                if not isinstance(p, Prior):
+                    raise TypeError(f"likelihood {lk.name!r}: the nuisance prior of {k!r} must be "
+                                    f"a Prior, got {p!r}")
+                priors.setdefault(k, p)
+        unknown = [n for n in priors if n.partition(".")[0] not in mass.names
+                   and n not in COSMOLOGY_PARAMS
+                   and not any(n in (getattr(lk, "nuisance", {}) or {}) for lk in self.likelihoods)]
+        if unknown:
+            raise ValueError(f"unknown free parameter(s) {unknown}: names are "
+                             f"'<component>.<param>' with components {list(mass.names)}, "
+                             f"{list(COSMOLOGY_PARAMS)} or nuisance parameters of the "
+                             f"likelihoods {names}")
+        self.space = ParameterSpace(priors)
+        context.free_names = self.space.names
+        # cosmology
+        cosmo = mass.cosmology
+        self.cosmology_free = tuple(n for n in COSMOLOGY_PARAMS if n in priors)
+        if self.cosmology_free and not (cosmo.flat and getattr(cosmo, "wa", 0.0) == 0.0):
+            raise ValueError(f"free {list(self.cosmology_free)} need a flat wCDM fiducial "
+                             f"cosmology, got {cosmo}")
+        self._om0, self._w0 = float(cosmo.omega_m), float(cosmo.w)
+        self._i_om = self.space.names.index("cosmology.omega_m") if "cosmology.omega_m" in priors else -1
+        self._i_w = self.space.names.index("cosmology.w") if "cosmology.w" in priors else -1
+        zs, self._slices = [], []
+        for lk in self.likelihoods:
+            z = np.atleast_1d(np.asarray(getattr(lk, "redshifts", ()), dtype=float))
+            bad = z[~(z > mass.z_lens)]
+            if bad.size:
+                raise ValueError(f"likelihood {lk.name!r}: source redshifts {bad.tolist()} must be "
+                                 f"> z_lens = {mass.z_lens}")
+            self._slices.append(slice(len(zs), len(zs) + z.size))
+            zs.extend(z.tolist())
+        self._zs = np.array(zs, dtype=float)
+        self._dls = np.empty(self._zs.size)
+        self._dls_fixed = (np.asarray(cosmo.dls_ds(mass.z_lens, self._zs), dtype=float).reshape(-1)
+                           if self._zs.size else np.empty(0))
+        self._names = self.space.names
+
+    # -- construction helpers ---------------------------------------------------------------
+    @classmethod
+    def paper_setting(cls, cluster, likelihood="image_plane", options=None, images=None,
+                      component="halo1"):
+        """The paper's run on a mock cluster (SPEC 7): ``component``'s 7 parameters and
+        (omega_m, w) free with the default uniform priors, three families as constraints.
+
+        Parameters
+        ----------
+        cluster : curling.clusters.MockCluster
+        likelihood : str or object
+            ``"image_plane"``, ``"source_plane"`` or another registered likelihood.
+        options : dict, optional
+            Extra options for the likelihood (``images`` defaults to ``cluster.images``).
+        images : curling.Images, optional
+            The constraints (default: the observed, noisy ``cluster.images``).
+        """
+        opts = dict(options or {})
+        if isinstance(likelihood, str) or inspect.isclass(likelihood):
+            opts.setdefault("images", cluster.images if images is None else images)
+            lk = [(likelihood, opts)]
+        else:
+            lk = [likelihood]
+        return cls(cluster.mass, lk, paper_priors(cluster.truth, component))
+
+    # -- the parameter space ---------------------------------------------------------------
+    @property
+    def param_names(self):
+        """Names of the free parameters, in the order of theta."""
+        return self._names
+
+    @property
+    def ndim(self):
+        return self.space.ndim
+
+    @property
+    def priors(self):
+        return self.space.priors
+
+    def __repr__(self):
+        return (f"Model({self.ndim} free: {list(self._names)}; likelihoods "
+                f"{[lk.name for lk in self.likelihoods]})")
+
+    def theta_from(self, values):
+        """theta from a dict (e.g. ``cluster.truth["params"]``; extra keys are ignored)."""
+        missing = [n for n in self._names if n not in values]
+        if missing:
+            raise ValueError(f"values lack the free parameters {missing}")
+        return np.array([float(values[n]) for n in self._names])
+
+    # -- the probability ---------------------------------------------------------------------
+    def log_prior(self, theta):
+        """Sum of the log prior densities (``-inf`` outside the support)."""
+        t = self.space.check_theta(theta)
+        lp = self.space.log_prior(t)
+        if lp != lp or (lp == -math.inf and np.isnan(t).any()):
+            self._nan(t, "theta")
+        return lp
+
+    def _nan(self, t, what):
+        bad = [n for n, v in zip(self._names, t) if v != v]
+        raise ValueError(f"NaN in {what}: parameters {bad or list(self._names)} "
+                         f"(theta = {dict(zip(self._names, t.tolist()))})")
+
+    def _log_like(self, tl):
+        """Sum of the log-likelihoods for a validated theta (a list of floats)."""
+        params = dict(zip(self._names, tl))
+        packs = self.fast.packs(params)
+        if packs is None:
+            return -math.inf
+        if self.cosmology_free:
+            om = tl[self._i_om] if self._i_om >= 0 else self._om0
+            w = tl[self._i_w] if self._i_w >= 0 else self._w0
+            dls = dls_ds_fast(self.mass.z_lens, self._zs, om, w, self._dls)
+        else:
+            dls = self._dls_fixed
+        total = 0.0
+        for lk, sl in zip(self.likelihoods, self._slices):
+            v = lk.log_likelihood(State(params, dls[sl], packs, self.fast))
+            if v != v:
+                raise ValueError(f"likelihood {lk.name!r} returned NaN at "
+                                 f"{params}")
+            total += v
+            if total == -math.inf:
+                return total
+        return float(total)
+
+    def log_likelihood(self, theta):
+        """Sum of the likelihoods' ``log_likelihood`` at theta (not checked against the prior)."""
+        t = self.space.check_theta(theta)
+        if np.isnan(t).any():
+            self._nan(t, "theta")
+        return self._log_like(t.tolist())
+
+    def log_prob(self, theta):
+        """``log_prior + log_likelihood``; ``-inf`` outside the prior without evaluating the
+        likelihoods; a NaN parameter or likelihood raises ValueError naming the parameters."""
+        t = self.space.check_theta(theta)
+        tl = t.tolist()
+        lp = self.space.log_prior(tl)
+        if lp == -math.inf or lp != lp:
+            if lp != lp or np.isnan(t).any():
+                self._nan(t, "theta")
+            return -math.inf
+        return lp + self._log_like(tl)
+
+    __call__ = log_prob
+
+    def prior_transform(self, u):
+        """Unit cube -> theta (for nested sampling)."""
+        return self.space.prior_transform(u)
+
+    # -- sampling ----------------------------------------------------------------------------
+    def sample(self, sampler="emcee", **options):
+        """Run a sampler plugin (:func:`curling.plugins.available_samplers`) on this model.
+
+        A sampler plugin is a class (constructed with ``options``, then ``.run(model)``), an
+        object with ``.run(model, **options)``, or a function ``f(model, **options)``.
+        """
+        if isinstance(sampler, str) and sampler not in plugins.available_samplers():
+            have = ", ".join(plugins.available_samplers()) or "none installed"
+            raise ValueError(f"unknown sampler {sampler!r}; available samplers: {have}. Samplers "
+                             f"register under the entry-point group {plugins.SAMPLER_GROUP!r} "
+                             f"(see docs/plugins.md)")
+        s = plugins.get_sampler(sampler)
+        if inspect.isclass(s):
+            return s(**options).run(self)
+        if callable(getattr(s, "run", None)):
+            return s.run(self, **options)
+        return s(self, **options)

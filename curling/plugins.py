@@ -1,0 +1,175 @@
+"""Plugin discovery: likelihoods and samplers registered as entry points (see docs/plugins.md).
+
+Groups: ``curling.likelihoods`` and ``curling.samplers``. Discovery is lazy (nothing is imported
+until a name is asked for) and cached (``importlib.metadata`` is read once per group).
+Built-in plugins are registered through the same groups as third-party ones; the built-in
+likelihoods are also known without package metadata (:data:`BUILTIN_LIKELIHOODS`) so that a
+source checkout works before ``pip install``.
+"""
+from __future__ import annotations
+
+import inspect
+from importlib import metadata
+
+__all__ = ["get_likelihood", "available_likelihoods", "get_sampler", "available_samplers",
+           "LIKELIHOOD_GROUP", "SAMPLER_GROUP", "register", "clear_cache", "BUILTIN_LIKELIHOODS"]
+
+LIKELIHOOD_GROUP = "curling.likelihoods"
+SAMPLER_GROUP = "curling.samplers"
+
+#: fallbacks "module:attr" for the built-ins when the package metadata does not list them
+BUILTIN_LIKELIHOODS = {
+    "image_plane": "curling.likelihoods.image_plane:ImagePlane",
+    "source_plane": "curling.likelihoods.source_plane:SourcePlane",
+}
+BUILTIN_SAMPLERS = {}
+
+_HOW = {
+    LIKELIHOOD_GROUP: ("likelihood", "log_likelihood", BUILTIN_LIKELIHOODS),
+    SAMPLER_GROUP: ("sampler", "run", BUILTIN_SAMPLERS),
+}
+
+_cache = {}     # group -> {name: EntryPoint}
+_extra = {}     # group -> {name: EntryPoint or object} registered at run time
+
+
+def clear_cache():
+    """Forget the discovered entry points (re-read on next use)."""
+    _cache.clear()
+
+
+def _discover(group):
+    if group not in _cache:
+        found = {}
+        fallback = _HOW[group][2]
+        for name, value in fallback.items():
+            found[name] = metadata.EntryPoint(name, value, group)
+        try:
+            eps = metadata.entry_points(group=group)
+        except TypeError:  # Python < 3.10 API
+            eps = metadata.entry_points().get(group, [])
+        for ep in eps:
+            found[ep.name] = ep
+        _cache[group] = found
+    out = dict(_cache[group])
+    out.update(_extra.get(group, {}))
+    return out
+
+
+def register(group, entry_point_or_object, name=None):
+    """Register a plugin at run time (tests, notebooks): an ``importlib.metadata.EntryPoint``
+    or the plugin object itself (then give ``name`` or let it use ``obj.name``)."""
+    if group not in _HOW:
+        raise ValueError(f"group must be one of {list(_HOW)}, got {group!r}")
+    if isinstance(entry_point_or_object, metadata.EntryPoint):
+        name = name or entry_point_or_object.name
+    else:
+        name = name or getattr(entry_point_or_object, "name", None)
+    if not isinstance(name, str) or not name:
+        raise ValueError(f"a plugin needs a non-empty name, got {name!r}")
+    _extra.setdefault(group, {})[name] = entry_point_or_object
+
+
+def unregister(group, name):
+    """Remove a plugin registered with :func:`register`."""
+    _extra.get(group, {}).pop(name, None)
+
+
+def _available(group):
+    return tuple(sorted(_discover(group)))
+
+
+def available_likelihoods():
+    """Names of the installed likelihood plugins (sorted)."""
+    return _available(LIKELIHOOD_GROUP)
+
+
+def available_samplers():
+    """Names of the installed sampler plugins (sorted)."""
+    return _available(SAMPLER_GROUP)
+
+
+def _load(group, name):
+    kind, method, _ = _HOW[group]
+    plugins = _discover(group)
+    if name not in plugins:
+        have = ", ".join(sorted(plugins)) or "none"
+        raise ValueError(
+            f"unknown {kind} {name!r}; installed: {have}. Add one by installing a package that "
+            f"declares an entry point in the group {group!r} (setup.cfg: [options.entry_points] "
+            f"{group} = myname = mypackage.module:MyClass), or pass the object itself; see "
+            f"docs/plugins.md")
+    obj = plugins[name]
+    if isinstance(obj, metadata.EntryPoint):
+        try:
+            obj = obj.load()
+        except (ImportError, AttributeError) as exc:
+            raise ImportError(f"the {kind} plugin {name!r} ({obj.value}) could not be loaded: "
+                              f"{exc}") from exc
+    _check(kind, method, obj, name)
+    return obj
+
+
+def _check(kind, method, obj, name):
+    if kind == "likelihood":
+        missing = [a for a in ("setup", method) if not callable(getattr(obj, a, None))]
+        if missing:
+            raise TypeError(f"the likelihood plugin {name!r} ({obj!r}) lacks the method(s) "
+                            f"{', '.join(m + '()' for m in missing)}; a likelihood needs name, "
+                            f"setup(context) and log_likelihood(state) (docs/plugins.md)")
+    elif not (callable(obj) or callable(getattr(obj, method, None))):
+        raise TypeError(f"the sampler plugin {name!r} ({obj!r}) is neither callable nor has "
+                        f"a {method}() method")
+
+
+def get_likelihood(name_or_object, options=None):
+    """A likelihood instance from a registered name (with ``options``) or an object.
+
+    Parameters
+    ----------
+    name_or_object : str, likelihood class or instance
+        A name of :func:`available_likelihoods`, a class (instantiated with ``options``) or an
+        instance (returned as is; ``options`` must then be empty).
+    options : dict, optional
+        Constructor keywords. Unknown keywords raise a TypeError naming them and the allowed ones.
+
+    Returns
+    -------
+    The likelihood object (not yet ``setup``).
+    """
+    options = dict(options or {})
+    if isinstance(name_or_object, str):
+        cls = _load(LIKELIHOOD_GROUP, name_or_object)
+        label = name_or_object
+    else:
+        cls = name_or_object
+        label = getattr(cls, "name", repr(cls))
+        _check("likelihood", "log_likelihood", cls, label)
+    if inspect.isclass(cls):
+        return _construct(cls, options, label)
+    if options:
+        raise TypeError(f"options {sorted(options)} given for the likelihood object {cls!r}, "
+                        f"which is already constructed")
+    return cls
+
+
+def _construct(cls, options, label):
+    try:
+        sig = inspect.signature(cls)
+    except (TypeError, ValueError):
+        sig = None
+    if sig is not None and not any(p.kind == p.VAR_KEYWORD for p in sig.parameters.values()):
+        allowed = [p for p in sig.parameters if p != "self"]
+        bad = sorted(set(options) - set(allowed))
+        if bad:
+            raise TypeError(f"unknown option(s) {bad} for the likelihood {label!r}; allowed: "
+                            f"{allowed}")
+    return cls(**options)
+
+
+def get_sampler(name_or_object):
+    """A sampler plugin from a registered name (the loaded object) or the object itself."""
+    if isinstance(name_or_object, str):
+        return _load(SAMPLER_GROUP, name_or_object)
+    _check("sampler", "run", name_or_object, repr(name_or_object))
+    return name_or_object

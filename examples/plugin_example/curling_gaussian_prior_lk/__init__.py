@@ -1,0 +1,47 @@
+"""An example curling likelihood plugin: an external Gaussian measurement of one parameter.
+
+``lnL = -0.5 ((p - mean) / (s std))^2 - ln(s std) - 0.5 ln(2 pi)`` where ``s`` is 1, or the
+nuisance parameter ``"<name>.scale"`` when ``nuisance_scale=True``.
+"""
+import math
+
+from curling.likelihoods.base import Likelihood
+from curling.parameters import LogUniform
+
+__all__ = ["GaussianConstraint"]
+
+
+class GaussianConstraint(Likelihood):
+    """A Gaussian constraint on one free parameter (e.g. a measured velocity dispersion).
+
+    Parameters
+    ----------
+    parameter : str
+        A free parameter of the Model, e.g. ``"halo1.sigma"``.
+    mean, std : float
+        Measurement and its 1-sigma error, in the parameter's unit.
+    nuisance_scale : bool
+        Add a free error-scaling factor ``"gaussian_constraint.scale"`` (prior LogUniform(0.5, 2)).
+    """
+
+    name = "gaussian_constraint"
+
+    def __init__(self, parameter, mean, std, nuisance_scale=False):
+        if not (isinstance(std, (int, float)) and std > 0):
+            raise ValueError(f"gaussian_constraint: std must be > 0, got {std!r}")
+        self.parameter = parameter
+        self.mean = float(mean)
+        self.std = float(std)
+        self.scale_name = f"{self.name}.scale"
+        self.nuisance = {self.scale_name: LogUniform(0.5, 2.0)} if nuisance_scale else {}
+        self.redshifts = ()
+
+    def setup(self, context):
+        if self.parameter not in context.free_names:
+            raise ValueError(f"gaussian_constraint: {self.parameter!r} is not a free parameter; "
+                             f"free: {list(context.free_names)}")
+
+    def log_likelihood(self, state):
+        s = self.std * state.params.get(self.scale_name, 1.0)
+        z = (state.params[self.parameter] - self.mean) / s
+        return -0.5 * z * z - math.log(s) - 0.5 * math.log(2.0 * math.pi)
