@@ -143,19 +143,29 @@ class Model:
         Parameters
         ----------
         cluster : curling.clusters.MockCluster
-        likelihood : str or object
-            ``"image_plane"``, ``"source_plane"`` or another registered likelihood.
+        likelihood : str, object or a list of them
+            ``"image_plane"``, ``"source_plane"``, ``"pixelated"`` (the cluster's pixel image and
+            modelling sources), another registered likelihood, or a list (a joint likelihood:
+            the log-likelihoods add).
         options : dict, optional
             Extra options for the likelihood (``images`` defaults to ``cluster.images``).
         images : curling.Images, optional
             The constraints (default: the observed, noisy ``cluster.images``).
         """
-        opts = dict(options or {})
-        if isinstance(likelihood, str) or inspect.isclass(likelihood):
-            opts.setdefault("images", cluster.images if images is None else images)
-            lk = [(likelihood, opts)]
-        else:
-            lk = [likelihood]
+        names = likelihood if isinstance(likelihood, (list, tuple)) else [likelihood]
+        lk = []
+        for one in names:
+            opts = dict(options or {})
+            if one == "pixelated":
+                # the observed 400 x 400 image and the modelling sources, sampled like the data
+                opts.setdefault("image", cluster.pixel_image)
+                opts.setdefault("sources", [s.sersic() for s in cluster.modelling_sources])
+                lk.append((one, opts))
+            elif isinstance(one, str) or inspect.isclass(one):
+                opts.setdefault("images", cluster.images if images is None else images)
+                lk.append((one, opts))
+            else:
+                lk.append(one)
         return cls(cluster.mass, lk, paper_priors(cluster.truth, component))
 
     # -- the parameter space ---------------------------------------------------------------

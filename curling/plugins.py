@@ -21,6 +21,7 @@ SAMPLER_GROUP = "curling.samplers"
 BUILTIN_LIKELIHOODS = {
     "image_plane": "curling.likelihoods.image_plane:ImagePlane",
     "source_plane": "curling.likelihoods.source_plane:SourcePlane",
+    "pixelated": "curling.likelihoods.pixelated:Pixelated",
 }
 BUILTIN_SAMPLERS = {}
 

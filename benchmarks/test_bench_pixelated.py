@@ -1,0 +1,63 @@
+"""Pixelated likelihood benchmark (issue: likelihoods). ``Model.log_prob`` on the A2744-like
+cluster with its 223 members, 400 x 400 pixels, three sources; free: halo1's 7 parameters and
+(omega_m, w). Target <= 5 ms per call. Rows: the data's sub-sampling (3 x 3), 1 x 1, and a
+baseline that recomputes everything (a new MassModel and a full render per call)."""
+import numpy as np
+import pytest
+
+import curling
+from curling import Model
+from curling.likelihoods.pixelated import Pixelated
+from curling.simulate import render
+
+
+@pytest.fixture(scope="module")
+def cluster():
+    return curling.clusters.load("a2744", seed=0)
+
+
+def _thetas(m, cluster, n=8):
+    th0 = m.theta_from(cluster.truth["params"])
+    rng = np.random.default_rng(0)
+    out = []
+    for _ in range(n):
+        t = th0.copy()
+        t[:7] += rng.normal(0, 1e-3, 7) * np.maximum(np.abs(th0[:7]), 1)
+        out.append(t)
+    return out
+
+
+def _cycle(model, thetas):
+    it = iter(range(10 ** 9))
+    return lambda: model.log_prob(thetas[next(it) % len(thetas)])
+
+
+@pytest.mark.parametrize("s", [3, 1])
+@pytest.mark.benchmark(group="pixelated-a2744-400x400")
+def test_pixelated_log_prob(benchmark, cluster, s):
+    src = [x.sersic() for x in cluster.modelling_sources]
+    m = Model(cluster.mass, [Pixelated(cluster.pixel_image, src, subsample=s)],
+              curling.paper_priors(cluster.truth))
+    f = _cycle(m, _thetas(m, cluster))
+    f()
+    benchmark.extra_info["subsample"] = s
+    v = benchmark(f)
+    assert np.isfinite(v)
+
+
+@pytest.mark.benchmark(group="pixelated-a2744-400x400")
+def test_pixelated_baseline_recompute_everything(benchmark, cluster):
+    src = [x.sersic() for x in cluster.modelling_sources]
+    img = cluster.pixel_image
+    m = Model(cluster.mass, [Pixelated(img, src, subsample=3)], curling.paper_priors(cluster.truth))
+    thetas = _thetas(m, cluster, 3)
+    names = m.param_names
+
+    def full():
+        p = dict(zip(names, thetas[0]))
+        mass = cluster.mass.replace({k: v for k, v in p.items() if k.startswith("halo1.")})
+        cosmo = cluster.mass.cosmology.clone(omega_m=p["cosmology.omega_m"], w=p["cosmology.w"])
+        model_img = render(mass, src, img, subsample=3, cosmology=cosmo)
+        return np.sum(((img.data - model_img) / img.noise) ** 2)
+
+    benchmark.pedantic(full, rounds=3, iterations=1)
