@@ -19,11 +19,26 @@ from .model import Model
 from .parameters import LogUniform, Normal, ParameterSpace, Uniform, paper_priors
 from . import clusters, maps, critical, io, simulate, plugins, likelihoods
 
+
+
+def likelihood(name, data, **options):
+    """A likelihood plugin by name: ``likelihood("image_plane", images, policy="lenstool")``,
+    ``likelihood("pixelated", pixel_image, sources=[...])``.
+
+    ``data`` is the plugin's first constructor argument (its catalogue or image); ``options`` are
+    its explicit keyword options (a misspelt one raises, naming the allowed ones).
+    """
+    import inspect
+    cls = plugins.likelihood_class(name)
+    first = [p for p in inspect.signature(cls).parameters.values()
+             if p.kind in (p.POSITIONAL_ONLY, p.POSITIONAL_OR_KEYWORD)][0].name
+    return plugins.get_likelihood(cls, dict(options, **{first: data}))
+
 __all__ = [
     "Cosmology", "MassModel", "DPIE", "Members", "Shear", "NFW",
     "ellipticity_from_axis_ratio", "axis_ratio_from_ellipticity", "ellipticity_from_one_minus_q",
     "ImageFinder", "ImageSet", "Family", "Images", "Grid", "critical_curves", "caustics",
     "einstein_radius", "Sersic", "SersicPack", "PixelImage", "clusters", "maps", "critical",
     "io", "simulate", "Model", "ParameterSpace", "Uniform", "Normal", "LogUniform",
-    "paper_priors", "plugins", "likelihoods", "__version__",
+    "paper_priors", "plugins", "likelihoods", "likelihood", "__version__",
 ]

@@ -55,10 +55,12 @@ class Model:
     likelihoods : str, object, (name, options) or a list (or dict name -> options) of these
         Each a registered name (:func:`curling.plugins.available_likelihoods`) with its options,
         a likelihood class or an instance. Their log-likelihoods add.
-    priors : mapping ``{name: Prior}``
+    free : mapping ``{name: Prior}``, optional
         The free parameters (``"<component>.<param>"``, ``"cosmology.omega_m"``,
-        ``"cosmology.w"``) and their priors, in the order of theta. Likelihood nuisance parameters
-        are appended with the priors the likelihoods declare unless given here.
+        ``"cosmology.w"``) and their priors, in the order of theta (``priors=`` is an alias).
+        Likelihood nuisance parameters are appended with the priors the likelihoods declare
+        unless given here. Without free parameters the Model has ``ndim = 0`` and
+        ``log_likelihood(())`` evaluates the model at its given values.
 
     Notes
     -----
@@ -68,9 +70,12 @@ class Model:
     ``log_likelihood = -inf``.
     """
 
-    def __init__(self, mass, likelihoods, priors):
+    def __init__(self, mass, likelihoods, free=None, *, priors=None):
         if not isinstance(mass, MassModel):
             raise TypeError(f"mass must be a curling.MassModel, got {type(mass).__name__}")
+        if free is not None and priors is not None:
+            raise TypeError("give the free parameters once: free= (or its alias priors=)")
+        priors = free if free is not None else (priors if priors is not None else {})
         if not isinstance(priors, Mapping):
             raise TypeError(f"priors must be a mapping {{name: Prior}}, got {type(priors).__name__}")
         self.mass = mass

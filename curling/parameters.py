@@ -189,8 +189,6 @@ class ParameterSpace:
     def __init__(self, priors):
         if not isinstance(priors, Mapping):
             raise TypeError(f"priors must be a mapping {{name: Prior}}, got {type(priors).__name__}")
-        if not priors:
-            raise ValueError("priors: at least one free parameter is needed")
         for k, p in priors.items():
             if not isinstance(k, str) or not k:
                 raise TypeError(f"parameter names must be non-empty strings, got {k!r}")
@@ -201,7 +199,7 @@ class ParameterSpace:
         self.names = tuple(self.priors)
         self._list = tuple(self.priors.values())
         self._index = {n: i for i, n in enumerate(self.names)}
-        self.bounds = np.array([p.bounds for p in self._list], dtype=float)
+        self.bounds = np.array([p.bounds for p in self._list], dtype=float).reshape(-1, 2)
 
     @property
     def ndim(self):

@@ -12,7 +12,8 @@ import inspect
 from importlib import metadata
 
 __all__ = ["get_likelihood", "available_likelihoods", "get_sampler", "available_samplers",
-           "LIKELIHOOD_GROUP", "SAMPLER_GROUP", "register", "clear_cache", "BUILTIN_LIKELIHOODS"]
+           "LIKELIHOOD_GROUP", "SAMPLER_GROUP", "register", "clear_cache", "BUILTIN_LIKELIHOODS",
+           "likelihood_class"]
 
 LIKELIHOOD_GROUP = "curling.likelihoods"
 SAMPLER_GROUP = "curling.samplers"
@@ -121,6 +122,11 @@ def _check(kind, method, obj, name):
     elif not (callable(obj) or callable(getattr(obj, method, None))):
         raise TypeError(f"the sampler plugin {name!r} ({obj!r}) is neither callable nor has "
                         f"a {method}() method")
+
+
+def likelihood_class(name):
+    """The class (or object) registered under a likelihood name."""
+    return _load(LIKELIHOOD_GROUP, name)
 
 
 def get_likelihood(name_or_object, options=None):

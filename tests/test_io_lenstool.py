@@ -41,18 +41,18 @@ def write(tmp_path, name, text):
 # ------------------------------------------------------------------------------------------
 def test_absolute_far_south_uses_lenstool_flat_formula():
     im = read_images(ABS, reference=(RA0, DEC0))
-    assert [f.name for f in im] == ["1", "2"]
-    assert im["1"].ids == ("1.1", "1.2") and im["2"].ids == ("2a", "2b", "2c")
-    assert im["1"].z == 2.0 and im["2"].z == 3.5
+    assert [f.name for f in im] == ["1.", "2"]
+    assert im["1."].ids == ("1.1", "1.2") and im["2"].ids == ("2a", "2b", "2c")
+    assert im["1."].z == 2.0 and im["2"].z == 3.5
     ra = np.array([150.01, 149.985])
     dec = np.array([-59.995, -60.004])
     x, y = flat(ra, dec, RA0, DEC0)
-    np.testing.assert_allclose(im["1"].x, x, rtol=0, atol=1e-9)
-    np.testing.assert_allclose(im["1"].y, y, rtol=0, atol=1e-9)
+    np.testing.assert_allclose(im["1."].x, x, rtol=0, atol=1e-9)
+    np.testing.assert_allclose(im["1."].y, y, rtol=0, atol=1e-9)
     # the reference point itself is (0, 0); cos(-60 deg) = 1/2 halves the RA offsets
     assert abs(im["2"].x[2]) < 1e-12 and abs(im["2"].y[2]) < 1e-12
-    assert im["1"].x[0] == pytest.approx(-0.01 * 0.5 * 3600, abs=1e-9)
-    np.testing.assert_array_equal(im["1"].sigma, [0.1, 0.1])
+    assert im["1."].x[0] == pytest.approx(-0.01 * 0.5 * 3600, abs=1e-9)
+    np.testing.assert_array_equal(im["1."].sigma, [0.1, 0.1])
 
 
 def test_absolute_agrees_with_skycoord_offsets_to_second_order():
@@ -67,8 +67,8 @@ def test_absolute_agrees_with_skycoord_offsets_to_second_order():
         SkyCoord(RA0 * u.deg, DEC0 * u.deg).skyoffset_frame())
     xi = -c.lon.to_value(u.arcsec)  # East offset -> Lenstool x grows to the West
     eta = c.lat.to_value(u.arcsec)
-    x = np.concatenate([im["1"].x, im["2"].x[:2]])
-    y = np.concatenate([im["1"].y, im["2"].y[:2]])
+    x = np.concatenate([im["1."].x, im["2"].x[:2]])
+    y = np.concatenate([im["1."].y, im["2"].y[:2]])
     r = np.hypot(x, y)
     bound = 2 * r ** 2 * math.tan(math.radians(60)) / 206264.806 + 1e-9
     assert np.all(np.hypot(x - xi, y - eta) < bound)
@@ -77,7 +77,7 @@ def test_absolute_agrees_with_skycoord_offsets_to_second_order():
 
 def test_relative_same_reference_is_exact_and_other_reference_is_shifted():
     im = read_images(REL, reference=(RA0, DEC0))
-    np.testing.assert_array_equal(im["1"].x, [-3.25, 4.0])
+    np.testing.assert_array_equal(im["1."].x, [-3.25, 4.0])
     np.testing.assert_array_equal(im["2"].y, [-8.0, 7.25])
     ra1, dec1 = 150.004, -60.002  # another model reference point
     im2 = read_images(REL, reference=(ra1, dec1))
@@ -86,18 +86,18 @@ def test_relative_same_reference_is_exact_and_other_reference_is_shifted():
     ra = RA0 - x0 / (3600 * math.cos(math.radians(DEC0)))
     dec = DEC0 + y0 / 3600
     x, y = flat(ra, dec, ra1, dec1)
-    np.testing.assert_allclose(im2["1"].x, x, atol=1e-9, rtol=0)
-    np.testing.assert_allclose(im2["1"].y, y, atol=1e-9, rtol=0)
+    np.testing.assert_allclose(im2["1."].x, x, atol=1e-9, rtol=0)
+    np.testing.assert_allclose(im2["1."].y, y, atol=1e-9, rtol=0)
 
 
 def test_no_reference():
     with warnings.catch_warnings():
         warnings.simplefilter("error")
         im = read_images(ABS)  # #REFERENCE 0 without a point: the numbers as written
-    np.testing.assert_array_equal(im["1"].x, [150.01, 149.985])
+    np.testing.assert_array_equal(im["1."].x, [150.01, 149.985])
     with pytest.warns(LenstoolWarning, match=r"lt_images_rel.cat, line 1: .*REFERENCE 3"):
         im = read_images(REL)
-    np.testing.assert_array_equal(im["1"].x, [-3.25, 4.0])
+    np.testing.assert_array_equal(im["1."].x, [-3.25, 4.0])
 
 
 def test_sexagesimal_reference_header(tmp_path):
@@ -117,13 +117,13 @@ def test_family_key():
 def test_round_trip_exact(tmp_path):
     rng = np.random.default_rng(3)
     fams = [Family("1", 1.6, rng.normal(0, 20, 3), rng.normal(0, 20, 3), [0.1, 0.05, 0.2]),
-            Family("A7", 3.5 + 1e-13, [1 / 3, -2 / 7], [np.pi, -np.e], 0.1, ("A7.1", "A7.2"))]
+            Family("A7.", 3.5 + 1e-13, [1 / 3, -2 / 7], [np.pi, -np.e], 0.1, ("A7.1", "A7.2"))]
     im = Images(fams)
     for ref in ((64.0381, -24.0675), None):
         p = str(tmp_path / f"rt_{ref is None}.cat")
         write_images(p, im, reference=ref)
         back = read_images(p, reference=ref, sigma="a")
-        assert [f.name for f in back] == ["1", "A7"]
+        assert [f.name for f in back] == ["1", "A7."]
         for f, g in zip(im, back):
             assert f.ids == g.ids and f.z == g.z
             np.testing.assert_array_equal(f.x, g.x)

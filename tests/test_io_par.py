@@ -77,7 +77,7 @@ def test_record_structure():
     assert p.images_file() == os.path.join(DATA, "lt_images_rel.cat")
     assert p.forme == -1 and p.sigpos == 0.05 and p.z_lens == 0.4
     im = p.images()
-    assert [f.name for f in im] == ["1", "2"] and im["1"].sigma[0] == 0.05
+    assert [f.name for f in im] == ["1.", "2"] and im["1."].sigma[0] == 0.05
     assert len(rec) == 1
 
 

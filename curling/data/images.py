@@ -83,12 +83,31 @@ class Family:
 class Images:
     """A catalogue of image families (the point constraints of a model).
 
+    Two forms::
+
+        Images(families)                    # a sequence of Family
+        Images(ids, x, y, z, sigma=0.1)     # one entry per image
+
+    In the second form images are grouped into families as Lenstool does, by the id without its
+    last character (``"1.1", "1.2" -> family "1."``; ``"2a", "2b" -> "2"``).
+
     Parameters
     ----------
-    families : sequence of Family
+    families_or_ids : sequence of Family, or sequence of str
+    x, y : arrays, arcsec (second form)
+    z : float or array (second form)
+        Source redshift of each image (one value per family).
+    sigma : float or array, arcsec (second form)
+        Positional errors.
     """
 
-    def __init__(self, families):
+    def __init__(self, families_or_ids, x=None, y=None, z=None, sigma=0.1):
+        items = list(families_or_ids)
+        if x is None and y is None and z is None:
+            fams = tuple(items)
+        else:
+            fams = self._group(items, x, y, z, sigma)
+        families = fams
         fams = tuple(families)
         for f in fams:
             if not isinstance(f, Family):
@@ -98,6 +117,33 @@ class Images:
         if dup:
             raise ValueError(f"family names must be unique, repeated: {dup}")
         self.families = fams
+
+    @staticmethod
+    def _group(ids, x, y, z, sigma):
+        ids = [str(i) for i in ids]
+        n = len(ids)
+        x = _arr("x", x, "Images", n)
+        y = _arr("y", y, "Images", n)
+        zs = np.array(z, dtype=float).ravel()
+        if zs.size == 1:
+            zs = np.full(n, zs[0])
+        if zs.size != n:
+            raise ValueError(f"Images: z must have {n} values (one per image), got {zs.size}")
+        sg = _arr("sigma", sigma, "Images", n)
+        for i in ids:
+            if len(i) < 2:
+                raise ValueError(f"Images: image id {i!r} is too short: a family is named by the "
+                                 "id without its last character (e.g. 1.1, 1.2 or 1a, 1b)")
+        keys = [i[:-1] for i in ids]
+        fams = []
+        for key in dict.fromkeys(keys):
+            sel = np.array([k == key for k in keys])
+            zf = np.unique(zs[sel])
+            if zf.size != 1:
+                raise ValueError(f"Images: family {key!r} has several redshifts {zf.tolist()}")
+            fams.append(Family(key, zf[0], x[sel], y[sel], sg[sel],
+                               tuple(i for i, s in zip(ids, sel) if s)))
+        return fams
 
     def __len__(self):
         return len(self.families)

@@ -266,7 +266,8 @@ def family_of(image_id):
 
 
 def _family_name(key):
-    return key[:-1] if key.endswith(".") and len(key) > 1 else key
+    # the family is named by Lenstool's key itself ("1.1", "1.2" -> "1.")
+    return key
 
 
 def read_images(path, reference=None, sigma=0.1):

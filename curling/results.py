@@ -1,0 +1,560 @@
+"""The immutable record of a sampling run, saved without pickle.
+
+:class:`Results` holds the posterior samples of one run (emcee: the chain after burn-in and
+thinning; dynesty: the weighted dead and live points), their log-probabilities and
+log-likelihoods, the evidence (nested sampling), the sampler's name and settings and its
+convergence diagnostics. Everything else (best fit, medians, quantiles, random draws, tables,
+plots, ArviZ and Lenstool exports) is computed from those fields.
+
+Files: :meth:`Results.save` writes HDF5 (``.h5``/``.hdf5``, via h5py) or ``.npz``; both hold
+the arrays plus one JSON document of metadata with ``format = "curling.results"`` and a
+``format_version`` (:data:`FORMAT_VERSION`). Writes are atomic (temporary file, then
+``os.replace``). :meth:`Results.load` reads both, never unpickling anything.
+"""
+from __future__ import annotations
+
+import dataclasses
+import json
+import math
+import os
+import warnings
+
+import numpy as np
+
+from .samplers.base import atomic_write
+
+__all__ = ["Results", "FORMAT_VERSION", "weighted_quantile", "ConvergenceWarning"]
+
+FORMAT = "curling.results"
+FORMAT_VERSION = 1
+
+
+class ConvergenceWarning(UserWarning):
+    """The chain is too short for a reliable autocorrelation time (fewer than 50 tau)."""
+
+
+def weighted_quantile(x, q, weights=None):
+    """Quantiles ``q`` (in [0, 1]) of the 1-D samples ``x`` with optional weights.
+
+    With weights, the quantile is the linear interpolation of the weighted empirical CDF taken
+    at the centres of the samples' weight intervals (equal weights give ``np.quantile``'s
+    'hazen' definition).
+    """
+    x = np.asarray(x, dtype=float)
+    q = np.atleast_1d(np.asarray(q, dtype=float))
+    if weights is None:
+        return np.quantile(x, q)
+    w = np.asarray(weights, dtype=float)
+    order = np.argsort(x)
+    xs, ws = x[order], w[order]
+    cdf = (np.cumsum(ws) - 0.5 * ws) / ws.sum()
+    return np.interp(q, cdf, xs)
+
+
+def _readonly(a, dtype=float, ndim=None, name="array"):
+    if a is None:
+        return None
+    arr = np.array(a, dtype=dtype, copy=True)
+    if ndim is not None and arr.ndim != ndim:
+        raise ValueError(f"Results: {name} must be {ndim}-D, got shape {arr.shape}")
+    arr.flags.writeable = False
+    return arr
+
+
+def _jsonable(obj):
+    if isinstance(obj, dict):
+        return {str(k): _jsonable(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [_jsonable(v) for v in obj]
+    if isinstance(obj, np.ndarray):
+        return _jsonable(obj.tolist())
+    if isinstance(obj, (np.integer,)):
+        return int(obj)
+    if isinstance(obj, (np.floating, float)):
+        v = float(obj)
+        return v if math.isfinite(v) else repr(v)
+    if isinstance(obj, (np.bool_,)):
+        return bool(obj)
+    if obj is None or isinstance(obj, (str, int, bool)):
+        return obj
+    return repr(obj)
+
+
+@dataclasses.dataclass(frozen=True, eq=False, repr=False)
+class Results:
+    """Posterior samples and diagnostics of one sampling run (immutable).
+
+    Attributes
+    ----------
+    param_names : tuple of str
+        Names of the columns of ``samples`` (``"<component>.<param>"``).
+    samples : ndarray, shape (n, ndim)
+        Posterior samples in the parameters' own units (emcee: step-major flattening of
+        ``chain``).
+    log_prob : ndarray, shape (n,)
+        ``log_prior + log_likelihood`` at each sample.
+    log_likelihood : ndarray, shape (n,)
+        ln L at each sample (``chi2 = -2 ln L`` up to the likelihood's normalisation).
+    sampler : str
+        Name of the sampler plugin ("emcee", "dynesty", ...).
+    settings : dict
+        The sampler's options (JSON-able), including the seed actually used.
+    diagnostics : dict
+        emcee: ``tau`` (integrated autocorrelation time per parameter, in steps), ``ess``
+        (effective sample size per parameter), ``acceptance_fraction`` (per walker),
+        ``n_tau`` (post-burn steps / max tau); dynesty: ``ess`` (Kish, from the weights),
+        ``niter``, ``ncall``, ``efficiency``.
+    weights : ndarray, shape (n,), or None
+        Importance weights summing to 1 (nested sampling); None means equal weights.
+    log_evidence, log_evidence_err : float or None
+        ln Z and its error (nested sampling).
+    chain : ndarray, shape (nsteps, nwalkers, ndim), or None
+        The kept part of an MCMC chain (after burn-in and thinning).
+    fingerprint : str
+        The model's fingerprint.
+    """
+
+    param_names: tuple
+    samples: np.ndarray
+    log_prob: np.ndarray
+    log_likelihood: np.ndarray
+    sampler: str = "unknown"
+    settings: dict = dataclasses.field(default_factory=dict)
+    diagnostics: dict = dataclasses.field(default_factory=dict)
+    weights: np.ndarray = None
+    log_evidence: float = None
+    log_evidence_err: float = None
+    chain: np.ndarray = None
+    fingerprint: str = ""
+
+    def __post_init__(self):
+        s = object.__setattr__
+        names = tuple(str(n) for n in self.param_names)
+        s(self, "param_names", names)
+        samples = _readonly(self.samples, ndim=2, name="samples")
+        n, ndim = samples.shape
+        if ndim != len(names):
+            raise ValueError(f"Results: samples have {ndim} columns but param_names has "
+                             f"{len(names)} names {list(names)}")
+        if n < 1:
+            raise ValueError("Results: there must be at least one sample")
+        s(self, "samples", samples)
+        for name in ("log_prob", "log_likelihood", "weights"):
+            arr = _readonly(getattr(self, name), ndim=1, name=name)
+            if arr is not None and arr.shape[0] != n:
+                raise ValueError(f"Results: {name} has {arr.shape[0]} values for {n} samples")
+            s(self, name, arr)
+        if self.weights is not None:
+            w = np.array(self.weights)
+            if not (np.all(np.isfinite(w)) and np.all(w >= 0) and w.sum() > 0):
+                raise ValueError("Results: weights must be finite, >= 0 and not all zero")
+            w = w / w.sum()
+            w.flags.writeable = False
+            s(self, "weights", w)
+        chain = _readonly(self.chain, ndim=3, name="chain")
+        if chain is not None and chain.shape[0] * chain.shape[1] != n:
+            raise ValueError(f"Results: chain of shape {chain.shape} does not match {n} samples")
+        s(self, "chain", chain)
+        for name in ("log_evidence", "log_evidence_err"):
+            v = getattr(self, name)
+            s(self, name, None if v is None else float(v))
+        s(self, "settings", json.loads(json.dumps(_jsonable(dict(self.settings)))))
+        s(self, "diagnostics", json.loads(json.dumps(_jsonable(dict(self.diagnostics)))))
+        s(self, "sampler", str(self.sampler))
+        s(self, "fingerprint", str(self.fingerprint))
+
+    # -- sizes and simple derived quantities ---------------------------------------------------
+    @property
+    def ndim(self):
+        return len(self.param_names)
+
+    def __len__(self):
+        return self.samples.shape[0]
+
+    def __repr__(self):
+        ev = "" if self.log_evidence is None else \
+            f", ln Z = {self.log_evidence:.3f} +- {self.log_evidence_err or 0:.3f}"
+        return (f"Results({self.sampler}: {len(self)} samples of {list(self.param_names)}"
+                f"{ev})")
+
+    def replace(self, **changes):
+        """A copy with some fields changed."""
+        return dataclasses.replace(self, **changes)
+
+    @property
+    def chi2(self):
+        """``-2 ln L`` per sample (ndarray)."""
+        return -2.0 * self.log_likelihood
+
+    def _index(self, name):
+        try:
+            return self.param_names.index(name)
+        except ValueError:
+            raise KeyError(f"no parameter {name!r}; the parameters are "
+                           f"{list(self.param_names)}") from None
+
+    def __getitem__(self, name):
+        """The samples of one parameter by name."""
+        return self.samples[:, self._index(name)]
+
+    @property
+    def best_index(self):
+        """Index of the maximum-likelihood (minimum-chi2) sample."""
+        ll = np.where(np.isnan(self.log_likelihood), -np.inf, self.log_likelihood)
+        return int(np.argmax(ll))
+
+    @property
+    def best_theta(self):
+        """The maximum-likelihood (minimum-chi2) sample (ndarray)."""
+        return self.samples[self.best_index].copy()
+
+    @property
+    def best_fit(self):
+        """The maximum-likelihood (minimum-chi2) sample as a dict name -> value."""
+        return dict(zip(self.param_names, self.best_theta.tolist()))
+
+    @property
+    def median_theta(self):
+        """The posterior medians (ndarray; weighted for nested sampling)."""
+        return self.quantiles(0.5)[0]
+
+    @property
+    def median(self):
+        """The posterior medians as a dict name -> value."""
+        return dict(zip(self.param_names, self.median_theta.tolist()))
+
+    def quantiles(self, q):
+        """Posterior quantiles, shape (len(q), ndim) (weighted for nested sampling)."""
+        q = np.atleast_1d(np.asarray(q, dtype=float))
+        if np.any((q < 0) | (q > 1)):
+            raise ValueError(f"quantiles: q must lie in [0, 1], got {q.tolist()}")
+        return np.stack([weighted_quantile(self.samples[:, j], q, self.weights)
+                         for j in range(self.ndim)], axis=1)
+
+    def mean(self):
+        """Posterior means (ndarray)."""
+        return np.average(self.samples, axis=0, weights=self.weights)
+
+    def std(self):
+        """Posterior standard deviations (ndarray)."""
+        m = self.mean()
+        return np.sqrt(np.average((self.samples - m) ** 2, axis=0, weights=self.weights))
+
+    def cov(self):
+        """Posterior covariance matrix (ndarray, ndim x ndim)."""
+        return np.atleast_2d(np.cov(self.samples, rowvar=False, aweights=self.weights))
+
+    @property
+    def ess(self):
+        """Effective sample size per parameter (emcee: N / tau; dynesty: Kish's from the
+        weights; equal weights without diagnostics: the number of samples)."""
+        e = self.diagnostics.get("ess")
+        if e is not None:
+            return np.broadcast_to(np.asarray(e, dtype=float), (self.ndim,)).copy()
+        if self.weights is not None:
+            k = 1.0 / np.sum(self.weights ** 2)
+            return np.full(self.ndim, k)
+        return np.full(self.ndim, float(len(self)))
+
+    @property
+    def autocorr_time(self):
+        """Integrated autocorrelation time per parameter, in steps (MCMC), or None."""
+        t = self.diagnostics.get("tau")
+        return None if t is None else np.asarray(t, dtype=float)
+
+    @property
+    def acceptance_fraction(self):
+        """Acceptance fraction per walker (MCMC), or None."""
+        a = self.diagnostics.get("acceptance_fraction")
+        return None if a is None else np.asarray(a, dtype=float)
+
+    # -- draws ----------------------------------------------------------------------------------
+    def draw(self, n, seed=None):
+        """``n`` random posterior draws, shape (n, ndim).
+
+        Equal-weight samples are drawn without replacement while ``n <= len(self)``, with
+        replacement beyond; weighted samples (nested sampling) are drawn with replacement with
+        probabilities ``weights``.
+
+        Parameters
+        ----------
+        n : int
+            Number of draws (>= 1), e.g. 2000 realisations for the mass profile.
+        seed : int or numpy Generator, optional
+        """
+        if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 1:
+            raise ValueError(f"draw: n must be an int >= 1, got {n!r}")
+        rng = np.random.default_rng(seed)
+        if self.weights is None:
+            idx = rng.choice(len(self), size=int(n), replace=n > len(self))
+        else:
+            idx = rng.choice(len(self), size=int(n), replace=True, p=self.weights)
+        return self.samples[idx].copy()
+
+    def equal_weight_samples(self, seed=None):
+        """Samples with equal weights (dynesty: systematic resampling; MCMC: the samples)."""
+        if self.weights is None:
+            return self.samples.copy()
+        rng = np.random.default_rng(seed)
+        n = len(self)
+        positions = (rng.random() + np.arange(n)) / n
+        idx = np.searchsorted(np.cumsum(self.weights), positions)
+        return self.samples[np.minimum(idx, n - 1)].copy()
+
+    # -- tables ---------------------------------------------------------------------------------
+    def summary(self, as_table=True):
+        """Per-parameter table: median, 16/84 and 2.5/97.5 percentiles, mean, std, the
+        maximum-likelihood value, tau (MCMC) and ESS.
+
+        Returns
+        -------
+        astropy.table.Table (or a list of dicts with ``as_table=False``)
+        """
+        q = self.quantiles([0.5, 0.16, 0.84, 0.025, 0.975])
+        mean, std, best, ess = self.mean(), self.std(), self.best_theta, self.ess
+        tau = self.autocorr_time
+        rows = []
+        for j, name in enumerate(self.param_names):
+            rows.append({"param": name, "median": q[0, j], "p16": q[1, j], "p84": q[2, j],
+                         "p2.5": q[3, j], "p97.5": q[4, j], "mean": mean[j], "std": std[j],
+                         "best": best[j], "tau": np.nan if tau is None else tau[j],
+                         "ess": ess[j]})
+        if not as_table:
+            return rows
+        from astropy.table import Table
+        t = Table(rows=rows, names=list(rows[0]))
+        for c in t.colnames[1:]:
+            t[c].format = ".6g"
+        t.meta["sampler"] = self.sampler
+        if self.log_evidence is not None:
+            t.meta["log_evidence"] = self.log_evidence
+        return t
+
+    # -- files ----------------------------------------------------------------------------------
+    def _meta(self):
+        from . import __version__
+        return {"format": FORMAT, "format_version": FORMAT_VERSION,
+                "curling_version": __version__, "param_names": list(self.param_names),
+                "sampler": self.sampler, "settings": self.settings,
+                "diagnostics": self.diagnostics, "log_evidence": self.log_evidence,
+                "log_evidence_err": self.log_evidence_err, "fingerprint": self.fingerprint}
+
+    def _arrays(self):
+        out = {"samples": self.samples, "log_prob": self.log_prob,
+               "log_likelihood": self.log_likelihood}
+        if self.weights is not None:
+            out["weights"] = self.weights
+        if self.chain is not None:
+            out["chain"] = self.chain
+        return out
+
+    def save(self, path):
+        """Save to ``path`` (``.h5``/``.hdf5``: HDF5; ``.npz``: NumPy zip), atomically.
+
+        The file holds the arrays (samples, log_prob, log_likelihood, and weights/chain when
+        present) and a JSON metadata document (attribute ``meta`` in HDF5, array ``__meta__``
+        in npz) with ``format``, ``format_version``, param_names, sampler, settings,
+        diagnostics, evidence and fingerprint. No pickle.
+        """
+        path = os.fspath(path)
+        kind = _kind(path)
+        meta = json.dumps(self._meta())
+        arrays = self._arrays()
+        if kind == "npz":
+            def write(tmp):
+                with open(tmp, "wb") as f:
+                    np.savez(f, __meta__=np.array(meta), **arrays)
+        else:
+            def write(tmp):
+                import h5py
+                with h5py.File(tmp, "w") as f:
+                    f.attrs["meta"] = meta
+                    for k, v in arrays.items():
+                        f.create_dataset(k, data=v, compression="gzip" if v.size > 4096
+                                         else None)
+        atomic_write(path, write)
+        return path
+
+    @classmethod
+    def load(cls, path):
+        """Read a file written by :meth:`save` (HDF5 or npz; never unpickles)."""
+        path = os.fspath(path)
+        kind = _kind(path)
+        if kind == "npz":
+            with np.load(path, allow_pickle=False) as z:
+                meta = json.loads(str(z["__meta__"]))
+                arrays = {k: z[k] for k in z.files if k != "__meta__"}
+        else:
+            import h5py
+            with h5py.File(path, "r") as f:
+                if "meta" not in f.attrs:
+                    raise ValueError(f"{path} is not a curling Results file (no 'meta' "
+                                     f"attribute)")
+                meta = json.loads(f.attrs["meta"])
+                arrays = {k: f[k][()] for k in f.keys()}
+        if meta.get("format") != FORMAT:
+            raise ValueError(f"{path} is not a curling Results file (format "
+                             f"{meta.get('format')!r}, expected {FORMAT!r})")
+        if meta.get("format_version", 0) > FORMAT_VERSION:
+            raise ValueError(f"{path} has Results format version {meta['format_version']}; "
+                             f"this curling reads up to {FORMAT_VERSION}: upgrade curling")
+        return cls(param_names=tuple(meta["param_names"]), samples=arrays["samples"],
+                   log_prob=arrays["log_prob"], log_likelihood=arrays["log_likelihood"],
+                   weights=arrays.get("weights"), chain=arrays.get("chain"),
+                   sampler=meta["sampler"], settings=meta["settings"],
+                   diagnostics=meta["diagnostics"], log_evidence=meta["log_evidence"],
+                   log_evidence_err=meta["log_evidence_err"], fingerprint=meta["fingerprint"])
+
+    def write_bayes_dat(self, path):
+        """Write a Lenstool-style ``bayes.dat``.
+
+        Format (text)::
+
+            #Nsample
+            #ln(Lhood)
+            #<param name 1>
+            ...
+            #<param name ndim>
+            <index> <lnL> <value 1> ... <value ndim>
+            ...
+
+        one row per sample, the index counting from 1; values in the parameters' own units
+        (curling names, e.g. ``halo1.sigma`` in km/s). Weighted samples (nested sampling) are
+        first resampled to equal weights (seed 0). Written atomically.
+        """
+        if self.weights is None:
+            samples, lnl = self.samples, self.log_likelihood
+        else:
+            rng = np.random.default_rng(0)
+            n = len(self)
+            idx = np.searchsorted(np.cumsum(self.weights), (rng.random() + np.arange(n)) / n)
+            idx = np.minimum(idx, n - 1)
+            samples, lnl = self.samples[idx], self.log_likelihood[idx]
+        header = "\n".join(["#Nsample", "#ln(Lhood)"] + [f"#{n}" for n in self.param_names])
+        table = np.column_stack([np.arange(1, len(samples) + 1), lnl, samples])
+        fmt = ["%d", "%.10g"] + ["%.10g"] * self.ndim
+
+        def write(tmp):
+            np.savetxt(tmp, table, fmt=fmt, header=header, comments="")
+        atomic_write(path, write)
+        return os.fspath(path)
+
+    # -- plots and exports ----------------------------------------------------------------------
+    def corner(self, path=None, truths=None):
+        """A corner plot of the posterior (the ``corner`` package if installed, else a plain
+        matplotlib grid). Saved to ``path`` when given. Returns the figure.
+
+        Parameters
+        ----------
+        path : str, optional
+        truths : sequence of float or dict name -> value, optional
+        """
+        if isinstance(truths, dict):
+            truths = [truths.get(n, np.nan) for n in self.param_names]
+        try:
+            import corner as corner_pkg
+        except ImportError:
+            corner_pkg = None
+        if corner_pkg is not None:
+            fig = corner_pkg.corner(self.samples, weights=self.weights,
+                                    labels=list(self.param_names), truths=truths,
+                                    quantiles=[0.16, 0.5, 0.84])
+        else:
+            fig = self._corner_fallback(truths)
+        if path is not None:
+            fig.savefig(path, dpi=100)
+        return fig
+
+    def _corner_fallback(self, truths):
+        from matplotlib.figure import Figure
+        k = self.ndim
+        fig = Figure(figsize=(2.2 * k, 2.2 * k))
+        axes = fig.subplots(k, k, squeeze=False)
+        for i in range(k):
+            for j in range(k):
+                ax = axes[i, j]
+                if j > i:
+                    ax.set_axis_off()
+                    continue
+                if i == j:
+                    ax.hist(self.samples[:, i], bins=40, weights=self.weights,
+                            histtype="step", color="k")
+                    if truths is not None:
+                        ax.axvline(truths[i], color="C0")
+                else:
+                    ax.hist2d(self.samples[:, j], self.samples[:, i], bins=40,
+                              weights=self.weights, cmap="Greys")
+                if i == k - 1:
+                    ax.set_xlabel(self.param_names[j])
+                if j == 0 and i > 0:
+                    ax.set_ylabel(self.param_names[i])
+        return fig
+
+    def to_arviz(self, seed=0):
+        """An ArviZ object of the posterior (requires ``arviz``).
+
+        MCMC: the kept chain as (chain = walker, draw = step), ``lp`` (log_prob) in
+        ``sample_stats`` and the total ln L as ``lnL`` in the ``log_likelihood`` group. Nested sampling: the samples resampled to equal weights as one
+        chain. arviz < 1 returns ``InferenceData``; arviz >= 1 a ``DataTree``.
+        """
+        try:
+            import arviz as az
+        except ImportError as exc:
+            raise ImportError("to_arviz needs arviz (pip install arviz)") from exc
+        if self.chain is not None:
+            nsteps, nwalkers, _ = self.chain.shape
+            post = {n: self.chain[:, :, j].T for j, n in enumerate(self.param_names)}
+            stats = {"lp": self.log_prob.reshape(nsteps, nwalkers).T}
+            lnl = {"lnL": self.log_likelihood.reshape(nsteps, nwalkers).T}
+        else:
+            if self.weights is None:
+                idx = np.arange(len(self))
+            else:
+                rng = np.random.default_rng(seed)
+                n = len(self)
+                idx = np.minimum(np.searchsorted(np.cumsum(self.weights),
+                                                 (rng.random() + np.arange(n)) / n), n - 1)
+            post = {n: self.samples[idx, j][None, :] for j, n in enumerate(self.param_names)}
+            stats = {"lp": self.log_prob[idx][None, :]}
+            lnl = {"lnL": self.log_likelihood[idx][None, :]}
+        attrs = {"sampler": self.sampler}
+        major = int(str(az.__version__).split(".")[0])
+        if major >= 1:
+            return az.from_dict({"posterior": post, "sample_stats": stats,
+                                 "log_likelihood": lnl})
+        return az.from_dict(posterior=post, sample_stats=stats, log_likelihood=lnl,
+                            attrs=attrs)
+
+
+def _kind(path):
+    low = path.lower()
+    if low.endswith(".npz"):
+        return "npz"
+    if low.endswith((".h5", ".hdf5", ".hdf")):
+        return "hdf5"
+    raise ValueError(f"Results file {path!r}: use a name ending in .h5/.hdf5 (HDF5) or .npz")
+
+
+def convergence_diagnostics(chain, accepted, nsteps_total, warn=True):
+    """emcee diagnostics of a post-burn chain of shape (nsteps, nwalkers, ndim).
+
+    ``tau`` from ``emcee.autocorr.integrated_time(chain, tol=0)`` (in steps), ``ess =
+    nsteps * nwalkers / tau``, ``n_tau = nsteps / max(tau)``; a :class:`ConvergenceWarning`
+    when the chain is shorter than 50 tau.
+    """
+    import emcee
+    nsteps, nwalkers, ndim = chain.shape
+    out = {"acceptance_fraction": (np.asarray(accepted, float) / max(nsteps_total, 1)).tolist()}
+    if nsteps < 2:
+        out.update(tau=[math.nan] * ndim, ess=[float(nwalkers * nsteps)] * ndim, n_tau=0.0)
+        return out
+    tau = np.asarray(emcee.autocorr.integrated_time(chain, tol=0), dtype=float)
+    tau = np.maximum(tau, 1.0)
+    n_tau = nsteps / float(np.max(tau))
+    if warn and n_tau < 50:
+        warnings.warn(f"the chain after burn-in is {nsteps} steps, only {n_tau:.1f} times the "
+                      f"longest integrated autocorrelation time (tau = "
+                      f"{np.round(tau, 1).tolist()} steps); at least 50 tau are recommended: "
+                      f"run longer (nsteps)", ConvergenceWarning, stacklevel=3)
+    out.update(tau=tau.tolist(), ess=(nsteps * nwalkers / tau).tolist(), n_tau=n_tau)
+    return out

@@ -1,0 +1,473 @@
+"""emcee (affine-invariant ensemble MCMC) as a curling sampler plugin, with atomic checkpoints
+and exact resume.
+
+``EmceeSampler(nwalkers=100, nsteps=10000, burn=3000, seed=1).run(model)`` (the paper's
+setting: :attr:`EmceeSampler.PAPER`) or ``model.sample("emcee", ...)``.
+
+Checkpoints (``checkpoint="run.h5"``) are HDF5 files rewritten every ``checkpoint_every`` steps
+through a temporary file and ``os.replace`` (emcee's own HDF5 backend writes in place at every
+step; a kill mid-write could corrupt it). A checkpoint holds the chain so far, the log
+probabilities, the per-walker acceptance counts, the initial state, emcee's random state, the
+model's fingerprint and the chain-defining settings. Resuming continues from the last completed
+step: the resumed serial chain is identical to an uninterrupted one with the same seed.
+"""
+from __future__ import annotations
+
+import hashlib
+import json
+import math
+import os
+import sys
+import time
+import warnings
+
+import numpy as np
+
+from .. import parallel
+from ..results import Results, convergence_diagnostics
+from .base import (Sampler, atomic_write, check_model, model_fingerprint, positive_int,
+                   resolve_seed)
+
+__all__ = ["EmceeSampler", "read_checkpoint", "CHECKPOINT_FORMAT_VERSION"]
+
+CHECKPOINT_FORMAT = "curling.emcee-checkpoint"
+CHECKPOINT_FORMAT_VERSION = 1
+_OWNER = "EmceeSampler"
+
+
+class _Mapper:
+    """The ``pool`` handed to emcee: a ``map`` that returns a list."""
+
+    def __init__(self, mapper):
+        self._mapper = mapper
+
+    def map(self, f, it):
+        return list(self._mapper(f, it))
+
+
+class EmceeSampler(Sampler):
+    """emcee's ``EnsembleSampler`` as a plugin: ``EmceeSampler(**options).run(model)``.
+
+    Parameters
+    ----------
+    nwalkers : int, optional
+        Number of walkers, >= 2 * ndim (default ``max(32, 4 * ndim)``; the paper: 100).
+    nsteps : int
+        Total number of steps per walker, burn-in included (default 2000; the paper: 10000).
+    burn : int, optional
+        Steps discarded at the start (default ``round(0.3 * nsteps)``, the paper's fraction
+        3000/10000).
+    thin : int
+        Keep every ``thin``-th step after burn-in (default 1).
+    seed : int, optional
+        Seeds emcee's random state and the initial positions. None draws fresh entropy (recorded
+        in ``Results.settings["seed"]``).
+    start : None, array or MAP result, optional
+        None: each walker drawn from the prior (``prior_transform`` of uniform ``u``; walkers
+        with ``log_prob = -inf`` are redrawn). An array of shape (ndim,), a dict name -> value
+        or an object with ``theta`` (e.g. :func:`curling.optimize.find_map`'s result): a
+        Gaussian ball around it. An array of shape (nwalkers, ndim): the initial positions.
+    init_scale : float
+        Ball radius as a fraction of each parameter's prior scale (half the prior's
+        16-84 % range; default 1e-3).
+    moves : emcee move or list of (move, weight), optional
+        emcee's moves (default: the stretch move).
+    pool : object with ``map``, optional
+        ``curling.parallel.pool(n, model)``, ``mpi_pool(model)`` (the model is sent once), or
+        any pool (``multiprocessing.Pool``, schwimmbad, ``MPIPoolExecutor``).
+    checkpoint : str or path, optional
+        HDF5 checkpoint file, rewritten atomically every ``checkpoint_every`` steps, on
+        interruption and at the end.
+    checkpoint_every : int
+        Steps between checkpoints (default 100).
+    resume : bool
+        Continue from ``checkpoint`` when it exists (default True); False starts afresh and
+        overwrites it. A checkpoint of another model or other settings is refused.
+    progress : bool, optional
+        tqdm progress bar; None (default) shows it on long runs (>= 20000 walker-steps) when
+        stderr is a terminal; False is quiet.
+    callback : callable, optional
+        ``callback(iteration, state)`` after each step (``iteration`` = steps done, ``state`` an
+        ``emcee.State``). An exception raised there (e.g. ``KeyboardInterrupt``) stops the run;
+        the completed steps are checkpointed first.
+    """
+
+    name = "emcee"
+
+    #: the paper's setting (SPEC section 7): ``EmceeSampler(**EmceeSampler.PAPER)``
+    PAPER = {"nwalkers": 100, "nsteps": 10000, "burn": 3000}
+
+    def __init__(self, *, nwalkers=None, nsteps=2000, burn=None, thin=1, seed=None, start=None,
+                 init_scale=1e-3, moves=None, pool=None, checkpoint=None, checkpoint_every=100,
+                 resume=True, progress=None, callback=None):
+        self.nwalkers = positive_int("nwalkers", nwalkers, _OWNER, 2, allow_none=True)
+        self.nsteps = positive_int("nsteps", nsteps, _OWNER, 1)
+        self.burn = positive_int("burn", burn, _OWNER, 0, allow_none=True)
+        if self.burn is None:
+            self.burn = int(round(0.3 * self.nsteps))
+        if self.burn >= self.nsteps:
+            raise ValueError(f"{_OWNER}: burn must be < nsteps (the steps discarded at the "
+                             f"start), got burn={self.burn}, nsteps={self.nsteps}")
+        self.thin = positive_int("thin", thin, _OWNER, 1)
+        self.seed = None if seed is None else resolve_seed(seed, _OWNER)
+        self.start = start
+        if isinstance(init_scale, bool) or not isinstance(init_scale, (int, float)) or \
+                not (math.isfinite(init_scale) and init_scale > 0):
+            raise ValueError(f"{_OWNER}: init_scale must be a finite float > 0 (fraction of "
+                             f"the prior scale), got {init_scale!r}")
+        self.init_scale = float(init_scale)
+        self.moves = moves
+        self.pool = pool
+        self.checkpoint = None if checkpoint is None else os.fspath(checkpoint)
+        self.checkpoint_every = positive_int("checkpoint_every", checkpoint_every, _OWNER, 1)
+        if not isinstance(resume, bool):
+            raise TypeError(f"{_OWNER}: resume must be True or False, got {resume!r}")
+        self.resume = resume
+        if progress not in (None, True, False):
+            raise TypeError(f"{_OWNER}: progress must be None, True or False, got {progress!r}")
+        self.progress = progress
+        if callback is not None and not callable(callback):
+            raise TypeError(f"{_OWNER}: callback must be callable(iteration, state), got "
+                            f"{callback!r}")
+        self.callback = callback
+        self._start_array = None    # the validated start array (set by run)
+        self._ncall_init = 0        # log_prob calls spent on the initial positions
+        self._options = {"nwalkers": nwalkers, "nsteps": nsteps, "burn": self.burn,
+                         "thin": thin, "seed": seed}
+
+    @classmethod
+    def paper(cls, **changes):
+        """The paper's setting (100 walkers, 10000 steps, 3000 burn-in), with ``changes``."""
+        return cls(**{**cls.PAPER, **changes})
+
+    # -- the run ------------------------------------------------------------------------------
+    def run(self, model):
+        """Sample ``model``; returns :class:`curling.results.Results`.
+
+        Raises
+        ------
+        ValueError
+            Before sampling: nwalkers < 2 * ndim, bad or non-finite initial positions, initial
+            positions outside the prior, a checkpoint of another model or other settings.
+        """
+        import emcee
+
+        names, ndim = check_model(model)
+        nwalkers = self.nwalkers if self.nwalkers is not None else max(32, 4 * ndim)
+        if nwalkers < 2 * ndim:
+            raise ValueError(f"{_OWNER}: nwalkers must be >= 2 * ndim = {2 * ndim} for the "
+                             f"{ndim} parameters {list(names)}, got nwalkers={nwalkers}")
+        start_desc = self._start_description(names, ndim, nwalkers)
+        fp = model_fingerprint(model)
+        mapper, call, size, pool_desc = parallel.resolve(self.pool, model, fp, _OWNER)
+        f = call("log_prob_blob")
+        chk = None
+        if self.checkpoint is not None and os.path.exists(self.checkpoint):
+            if self.resume:
+                chk = read_checkpoint(self.checkpoint)
+            else:
+                warnings.warn(f"{_OWNER}: resume=False: the checkpoint {self.checkpoint} is "
+                              f"overwritten by a new run", stacklevel=2)
+        seed = self.seed
+        if chk is not None and seed is None:
+            seed = chk["settings"]["seed"]
+        if seed is None:
+            seed = resolve_seed(None, _OWNER)
+        chain_settings = {"nwalkers": nwalkers, "ndim": ndim, "param_names": list(names),
+                          "seed": seed, "moves": _moves_description(self.moves),
+                          "start": start_desc}
+        if chk is not None:
+            _check_resume(chk, fp, chain_settings, self.checkpoint)
+
+        sampler = emcee.EnsembleSampler(nwalkers, ndim, f, moves=self.moves,
+                                        pool=None if self.pool is None else _Mapper(mapper))
+        nsteps = self.nsteps
+        chain = np.empty((nsteps, nwalkers, ndim))
+        lps = np.empty((nsteps, nwalkers))
+        lls = np.empty((nsteps, nwalkers))
+        ncall = 0
+        if chk is None:
+            p0, lp0, ll0 = self._initial(model, names, ndim, nwalkers, seed, mapper, f)
+            ncall += self._ncall_init
+            accepted = np.zeros(nwalkers, dtype=np.int64)
+            it0 = 0
+            rs = np.random.RandomState(_mt_seed(seed)).get_state()
+            last = (p0, lp0, ll0)
+        else:
+            p0, lp0, ll0 = chk["initial"]
+            it0 = min(chk["iteration"], nsteps)
+            chain[:it0], lps[:it0], lls[:it0] = (chk["chain"][:it0], chk["log_prob"][:it0],
+                                                 chk["log_likelihood"][:it0])
+            accepted = chk["accepted"].copy()
+            rs = chk["random_state"]
+            last = ((chain[it0 - 1], lps[it0 - 1], lls[it0 - 1]) if it0 > 0
+                    else (p0, lp0, ll0))
+            if chk["iteration"] > nsteps:
+                warnings.warn(f"{_OWNER}: the checkpoint has {chk['iteration']} steps, more "
+                              f"than nsteps={nsteps}; using its first {nsteps}", stacklevel=2)
+
+        def save(it):
+            if self.checkpoint is None:
+                return
+            _write_checkpoint(self.checkpoint, fp, chain_settings, it, chain[:it], lps[:it],
+                              lls[:it], accepted, (p0, lp0, ll0), state_rs[0])
+
+        state_rs = [rs]
+        t0 = time.perf_counter()
+        it = it0
+        written = it0 if chk is not None else -1
+        show = self.progress
+        if show is None:
+            show = (nsteps - it0) * nwalkers >= 20000 and sys.stderr.isatty()
+        pbar = None
+        if it0 < nsteps:
+            from tqdm.auto import tqdm
+            pbar = tqdm(total=nsteps, initial=it0, desc="emcee", unit="step",
+                        disable=not show, leave=False)
+            state = emcee.State(np.array(last[0]), log_prob=np.array(last[1]),
+                                blobs=np.array(last[2]), random_state=rs)
+            prev = np.array(last[0])
+            try:
+                if written < 0:
+                    save(0)
+                    written = 0
+                for st in sampler.sample(state, iterations=nsteps - it0, store=False,
+                                         skip_initial_state_check=True):
+                    chain[it] = st.coords
+                    lps[it] = st.log_prob
+                    lls[it] = np.reshape(st.blobs, (nwalkers,))
+                    accepted += np.any(chain[it] != prev, axis=1)
+                    prev = chain[it]
+                    state_rs[0] = st.random_state
+                    it += 1
+                    ncall += nwalkers
+                    pbar.update(1)
+                    if it % self.checkpoint_every == 0 and it < nsteps:
+                        save(it)
+                        written = it
+                    if self.callback is not None:
+                        self.callback(it, st)
+            except BaseException:
+                if it > written:
+                    save(it)
+                raise
+            finally:
+                pbar.close()
+            save(it)
+        elapsed = time.perf_counter() - t0
+
+        post = chain[self.burn:]
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", category=RuntimeWarning)
+            diag = convergence_diagnostics(post, accepted, nsteps)
+        sl = slice(self.burn, None, self.thin)
+        kept = chain[sl]
+        settings = {**self._settings(), "nwalkers": nwalkers, "seed": seed,
+                    "moves": chain_settings["moves"], "start": start_desc, "pool": pool_desc,
+                    "pool_size": size, "resumed_from": it0 if chk is not None else None,
+                    "elapsed_s": elapsed, "ncall": ncall, "emcee_version": emcee.__version__}
+        return Results(param_names=names, samples=kept.reshape(-1, ndim),
+                       log_prob=lps[sl].ravel(), log_likelihood=lls[sl].ravel(),
+                       chain=kept, sampler=self.name, settings=settings, diagnostics=diag,
+                       fingerprint=fp)
+
+    def _settings(self):
+        return {"nsteps": self.nsteps, "burn": self.burn, "thin": self.thin,
+                "init_scale": self.init_scale, "checkpoint": self.checkpoint,
+                "checkpoint_every": self.checkpoint_every}
+
+    # -- initial positions ------------------------------------------------------------------------
+    def _start_description(self, names, ndim, nwalkers):
+        s = self.start
+        if s is None or (isinstance(s, str) and s == "prior"):
+            return "prior"
+        if isinstance(s, dict):
+            missing = [n for n in names if n not in s]
+            if missing:
+                raise ValueError(f"{_OWNER}: start lacks the parameters {missing}")
+            s = [s[n] for n in names]
+        elif hasattr(s, "theta"):
+            s = s.theta
+        try:
+            arr = np.array(s, dtype=float)
+        except (TypeError, ValueError):
+            raise TypeError(f"{_OWNER}: start must be None, an array of shape ({ndim},) or "
+                            f"({nwalkers}, {ndim}), a dict or a MAP result, got {s!r}") from None
+        if arr.shape == (ndim,):
+            bad = [n for n, v in zip(names, arr) if not np.isfinite(v)]
+            if bad:
+                raise ValueError(f"{_OWNER}: start has non-finite values for {bad}: "
+                                 f"{dict(zip(names, arr.tolist()))}")
+            self._start_array = arr
+            return {"ball": arr.tolist(), "init_scale": self.init_scale}
+        if arr.shape == (nwalkers, ndim):
+            bad = np.flatnonzero(~np.all(np.isfinite(arr), axis=1))
+            if bad.size:
+                raise ValueError(f"{_OWNER}: start has non-finite initial positions for walkers "
+                                 f"{bad.tolist()[:10]} (e.g. {arr[bad[0]].tolist()}); all "
+                                 f"must be finite and inside the prior")
+            self._start_array = arr
+            return {"positions_sha256": hashlib.sha256(
+                np.ascontiguousarray(arr, dtype="<f8").tobytes()).hexdigest()}
+        raise ValueError(f"{_OWNER}: start must have shape ({ndim},) (a ball centre) or "
+                         f"({nwalkers}, {ndim}) (one position per walker), got {arr.shape}")
+
+    def _initial(self, model, names, ndim, nwalkers, seed, mapper, f):
+        rng = np.random.default_rng([seed, 1])
+        s = self.start
+        explicit = None
+        if s is None or isinstance(s, str):
+            def draw(k):
+                u = rng.random((k, ndim))
+                return np.array([np.asarray(model.prior_transform(ui), dtype=float)
+                                 for ui in u]).reshape(k, ndim)
+        else:
+            arr = self._start_array
+            if arr.ndim == 2:
+                explicit = arr
+            else:
+                lo = np.asarray(model.prior_transform(np.full(ndim, 0.16)), dtype=float)
+                hi = np.asarray(model.prior_transform(np.full(ndim, 0.84)), dtype=float)
+                scale = 0.5 * np.abs(hi - lo)
+                fallback = np.maximum(np.abs(arr), 1.0)
+                scale = np.where(np.isfinite(scale) & (scale > 0), scale, fallback)
+                lp_c = float(model.log_prob(arr))
+                if not lp_c > -math.inf:
+                    raise ValueError(f"{_OWNER}: the ball centre start is outside the prior or "
+                                     f"has log_prob = {lp_c}: {dict(zip(names, arr.tolist()))}")
+
+                def draw(k):
+                    return arr + self.init_scale * scale * rng.standard_normal((k, ndim))
+        if explicit is not None:
+            p = explicit.copy()
+            out = list(mapper(f, list(p)))
+            lp = np.array([o[0] for o in out], dtype=float)
+            ll = np.array([o[1] for o in out], dtype=float)
+            self._ncall_init = nwalkers
+            bad = np.flatnonzero(~np.isfinite(lp))
+            if bad.size:
+                raise ValueError(f"{_OWNER}: {bad.size} initial positions have log_prob = -inf "
+                                 f"(outside the prior or impossible), walkers "
+                                 f"{bad.tolist()[:10]}, e.g. "
+                                 f"{dict(zip(names, p[bad[0]].tolist()))}")
+        else:
+            p = np.empty((nwalkers, ndim))
+            lp = np.full(nwalkers, -np.inf)
+            ll = np.full(nwalkers, -np.inf)
+            todo = np.arange(nwalkers)
+            ncall = 0
+            for _ in range(100):
+                p[todo] = draw(todo.size)
+                out = list(mapper(f, list(p[todo])))
+                ncall += todo.size
+                lp[todo] = [o[0] for o in out]
+                ll[todo] = [o[1] for o in out]
+                todo = np.flatnonzero(~np.isfinite(lp))
+                if todo.size == 0:
+                    break
+            else:
+                raise ValueError(f"{_OWNER}: could not find finite log_prob for {todo.size} of "
+                                 f"{nwalkers} walkers in 100 draws "
+                                 f"({'prior' if _is_prior_start(s) else 'ball'})"
+                                 f"; give start= positions inside the posterior's support")
+            self._ncall_init = ncall
+        if not np.all(np.isfinite(p)):
+            raise ValueError(f"{_OWNER}: non-finite initial positions (check prior_transform)")
+        from emcee.ensemble import walkers_independent
+        if not walkers_independent(p):
+            raise ValueError(f"{_OWNER}: the {nwalkers} initial positions are not linearly "
+                             f"independent (a too small ball or identical walkers); increase "
+                             f"init_scale (now {self.init_scale}) or spread start")
+        return p, lp, ll
+
+
+def _is_prior_start(s):
+    return s is None or isinstance(s, str)
+
+
+def _mt_seed(seed):
+    """A 32-bit seed for emcee's RandomState from any non-negative int seed."""
+    return int(np.random.SeedSequence(seed).generate_state(1)[0])
+
+
+def _moves_description(moves):
+    if moves is None:
+        return "StretchMove(a=2.0)"
+    if isinstance(moves, (list, tuple)):
+        return [_moves_description(m) for m in moves]
+    d = {k: v for k, v in sorted(vars(moves).items()) if isinstance(v, (int, float, str, bool))}
+    return f"{type(moves).__name__}({d})"
+
+
+def _check_resume(chk, fp, settings, path):
+    if chk["fingerprint"] != fp:
+        raise ValueError(f"{_OWNER}: the checkpoint {path} belongs to another model (fingerprint "
+                         f"{chk['fingerprint']!r}, this model {fp!r}); delete it, choose another "
+                         f"checkpoint file, or pass resume=False to overwrite it")
+    old = chk["settings"]
+    diff = {k: (old.get(k), v) for k, v in settings.items() if _norm(old.get(k)) != _norm(v)}
+    if diff:
+        txt = "; ".join(f"{k}: checkpoint {a!r}, now {b!r}" for k, (a, b) in diff.items())
+        raise ValueError(f"{_OWNER}: the checkpoint {path} was written with other settings "
+                         f"({txt}); use the same settings to resume, or resume=False to start "
+                         f"afresh (nsteps, burn, thin, progress and pool may change)")
+
+
+def _norm(v):
+    return json.loads(json.dumps(v))
+
+
+def _write_checkpoint(path, fp, settings, it, chain, lps, lls, accepted, initial, rs):
+    import h5py
+    from .. import __version__
+
+    def write(tmp):
+        with h5py.File(tmp, "w") as f:
+            f.attrs["format"] = CHECKPOINT_FORMAT
+            f.attrs["format_version"] = CHECKPOINT_FORMAT_VERSION
+            f.attrs["curling_version"] = __version__
+            f.attrs["fingerprint"] = fp
+            f.attrs["settings"] = json.dumps(settings)
+            f.attrs["iteration"] = int(it)
+            f.create_dataset("chain", data=chain)
+            f.create_dataset("log_prob", data=lps)
+            f.create_dataset("log_likelihood", data=lls)
+            f.create_dataset("accepted", data=accepted)
+            g = f.create_group("initial")
+            for k, v in zip(("coords", "log_prob", "log_likelihood"), initial):
+                g.create_dataset(k, data=v)
+            r = f.create_group("random_state")
+            r.attrs["kind"] = rs[0]
+            r.create_dataset("key", data=np.asarray(rs[1], dtype=np.uint32))
+            r.attrs["pos"] = int(rs[2])
+            r.attrs["has_gauss"] = int(rs[3])
+            r.attrs["cached_gaussian"] = float(rs[4])
+    atomic_write(path, write)
+
+
+def read_checkpoint(path):
+    """Read an emcee checkpoint written by :class:`EmceeSampler` (a dict of its contents)."""
+    import h5py
+    try:
+        f = h5py.File(path, "r")
+    except OSError as exc:
+        raise ValueError(f"{_OWNER}: cannot read the checkpoint {path} ({exc}); delete it or "
+                         f"pass resume=False") from None
+    with f:
+        if f.attrs.get("format") != CHECKPOINT_FORMAT:
+            raise ValueError(f"{path} is not a curling emcee checkpoint (format "
+                             f"{f.attrs.get('format')!r})")
+        if int(f.attrs["format_version"]) > CHECKPOINT_FORMAT_VERSION:
+            raise ValueError(f"{path}: checkpoint format version {f.attrs['format_version']} is "
+                             f"newer than this curling's ({CHECKPOINT_FORMAT_VERSION})")
+        r = f["random_state"]
+        rs = (str(r.attrs["kind"]), r["key"][()], int(r.attrs["pos"]),
+              int(r.attrs["has_gauss"]), float(r.attrs["cached_gaussian"]))
+        g = f["initial"]
+        return {"fingerprint": str(f.attrs["fingerprint"]),
+                "settings": json.loads(f.attrs["settings"]),
+                "iteration": int(f.attrs["iteration"]),
+                "chain": f["chain"][()], "log_prob": f["log_prob"][()],
+                "log_likelihood": f["log_likelihood"][()], "accepted": f["accepted"][()],
+                "initial": (g["coords"][()], g["log_prob"][()], g["log_likelihood"][()]),
+                "random_state": rs}
