@@ -11,11 +11,11 @@ from .fits import (FitsMap, atomic_write, lenstool_to_sky, read_fits_map, read_f
                    sky_to_lenstool, wcs_for_grid, write_fits_map)
 from .lenstool import (LenstoolFormatError, LenstoolWarning, read_images, read_potfile,
                        write_images, write_potfile)
-from .par import FreeParameter, ParFile, parse_par, write_par
+from .par import FreeParameter, ParFile, parse_par, read_par, write_par
 from .regions import write_curve_regions, write_image_regions
 
 __all__ = ["write_fits_map", "read_fits_map", "read_fits_maps", "FitsMap", "wcs_for_grid",
            "lenstool_to_sky", "sky_to_lenstool", "atomic_write",
            "read_images", "write_images", "read_potfile", "write_potfile", "LenstoolFormatError",
-           "LenstoolWarning", "parse_par", "write_par", "ParFile", "FreeParameter",
+           "LenstoolWarning", "parse_par", "read_par", "write_par", "ParFile", "FreeParameter",
            "write_image_regions", "write_curve_regions"]

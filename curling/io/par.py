@@ -769,15 +769,22 @@ def _h0_text(h):
     return repr(float(h) * 100.0)
 
 
-def write_par(path, mass_model, *, reference=None, images_file=None, forme=-1, sigpos=None,
-              members_file=None, overwrite=True):
-    """Write a best-fit style Lenstool ``.par`` file for a mass model, atomically.
+def write_par(path, model, values=None, *, reference=None, images_file=None, forme=-1,
+              sigpos=None, members_file=None, overwrite=True):
+    """Write a Lenstool ``.par`` file for a mass model or a Model, atomically.
 
     Parameters
     ----------
     path : str or os.PathLike
         The ``.par`` file.
-    mass_model : curling.mass.MassModel
+    model : curling.Model or curling.mass.MassModel
+        A Model: its mass model at ``values`` (e.g. a best fit), with ``limit`` / ``cosmolimit``
+        blocks for its free parameters (uniform priors as flag 1, normal as flag 3); a MassModel:
+        written as is, every parameter fixed.
+    values : mapping or array, optional
+        With a Model, the parameter values to write (``{name: value}`` or theta); default: the
+        Model's fixed values.
+    mass_model : (the mass model written; see ``model``)
         dPIE components (written as ``potentiel <name>`` blocks with ``profil 81``; radii given in
         kpc are written as ``core_radius_kpc`` / ``cut_radius_kpc``, in arcsec as
         ``core_radius`` / ``cut_radius``) and at most one :class:`~curling.mass.Members`
@@ -808,6 +815,20 @@ def write_par(path, mass_model, *, reference=None, images_file=None, forme=-1, s
     from .lenstool import _check_reference, write_potfile
     from ..mass import DPIE, MassModel, Members
 
+    limits = {}
+    mass_model = model
+    comment = []
+    if hasattr(model, "space") and hasattr(model, "mass"):
+        mass_model, limits = _model_at(model, values)
+        if values is not None:
+            vals = dict(values) if hasattr(values, "keys") else dict(zip(model.param_names, values))
+            cos = {k: float(v) for k, v in vals.items() if k.startswith("cosmology.")}
+            if cos:
+                comment.append("# cosmology at these values (cosmologie below is the fiducial "
+                               "one, which converts kpc): " +
+                               ", ".join(f"{k} = {_fmt(v)}" for k, v in cos.items()))
+    elif values is not None:
+        raise TypeError("write_par: values= goes with a curling.Model (a MassModel is written as is)")
     if not isinstance(mass_model, MassModel):
         raise TypeError(f"write_par: mass_model must be a curling MassModel, got "
                         f"{type(mass_model).__name__}")
@@ -824,7 +845,8 @@ def write_par(path, mass_model, *, reference=None, images_file=None, forme=-1, s
         raise ValueError(f"write_par: Lenstool has one potfile; the model has "
                          f"{[m.name for m in members]}")
     z = mass_model.z_lens
-    out = ["# written by curling.io.write_par (best-fit style: every parameter fixed)", "runmode"]
+    out = ["# written by curling.io.write_par" + (" (best-fit style: every parameter fixed)"
+                                                 if not limits else ""), *comment, "runmode"]
     if reference is not None:
         out.append(f"\treference 3 {_fmt(reference[0])} {_fmt(reference[1])}")
     out += ["\tinverse 0", "\tverbose 0", "end"]
@@ -844,6 +866,16 @@ def write_par(path, mass_model, *, reference=None, images_file=None, forme=-1, s
                             ("cut_radius", c.r_cut, u["r_cut"])):
             out.append(f"\t{kw}{'_kpc' if unit == 'kpc' else ''} {_fmt(v)}")
         out += [f"\tv_disp {_fmt(c.sigma)}", f"\tz_lens {_fmt(z)}", "end"]
+        lim = [(k, p) for k, p in limits.items() if k.partition(".")[0] == c.name]
+        if lim:
+            out.append(f"limit {c.name}")
+            for k, p in lim:
+                par = k.partition(".")[2]
+                kw = _LIMIT_KEYWORD[par]
+                if par in ("r_core", "r_cut") and u[par] == "kpc":
+                    kw += "_kpc"
+                out.append(f"\t{kw} {_limit_text(p)}")
+            out.append("end")
     mem_path = None
     if members:
         m = members[0]
@@ -863,6 +895,12 @@ def write_par(path, mass_model, *, reference=None, images_file=None, forme=-1, s
                             ("cut", m.r_cut_ref, u["r_cut_ref"])):
             out.append(f"\t{kw}{'kpc' if unit == 'kpc' else ''} 0 {_fmt(v)} 0.0")
         out += [f"\tvdslope 0 {_fmt(m.alpha)} 0.0", f"\tslope 0 {_fmt(m.beta)} 0.0", "end"]
+    cl = [(k, p) for k, p in limits.items() if k.startswith("cosmology.")]
+    if cl:
+        out.append("cosmolimit")
+        for k, p in cl:
+            out.append(f"\t{ {'cosmology.omega_m': 'omega', 'cosmology.w': 'wX'}[k]} {_limit_text(p)}")
+        out.append("end")
     c = mass_model.cosmology
     lam = 1.0 - c.omega_m if c.omega_de is None else c.omega_de
     out += ["cosmologie", "\tmodel 1", f"\tH0 {_h0_text(c.h)}", f"\tomega {_fmt(c.omega_m)}",
@@ -872,3 +910,84 @@ def write_par(path, mass_model, *, reference=None, images_file=None, forme=-1, s
     with atomic_write(path, overwrite=overwrite) as tmp:
         with open(tmp, "w", encoding="utf-8") as fh:
             fh.write("\n".join(out) + "\n")
+
+
+_LIMIT_KEYWORD = {"x": "x_centre", "y": "y_centre", "e": "ellipticite", "theta": "angle_pos",
+                  "r_core": "core_radius", "r_cut": "cut_radius", "sigma": "v_disp"}
+
+
+def _limit_text(prior):
+    """``flag f1 f2 step`` of a Lenstool limit line for a curling prior."""
+    from ..parameters import Normal, Uniform
+    if isinstance(prior, Uniform):
+        return f"1 {_fmt(prior.low)} {_fmt(prior.high)} 0.01"
+    if isinstance(prior, Normal):
+        return f"3 {_fmt(prior.mu)} {_fmt(prior.sigma)} 0.01"
+    raise ValueError(f"write_par: Lenstool limits are uniform (flag 1) or Gaussian (flag 3); "
+                     f"cannot write the prior {prior!r}")
+
+
+def _model_at(model, values):
+    """(MassModel at ``values``, {free name: prior} for the limit blocks)."""
+    if values is None:
+        vals = {}
+    elif hasattr(values, "keys"):
+        vals = dict(values)
+    else:
+        vals = dict(zip(model.param_names, (float(v) for v in values)))
+    mass = model.mass
+    mvals = {k: v for k, v in vals.items() if k.partition(".")[0] in mass.names}
+    if mvals:
+        mass = mass.replace(mvals)
+    # sampled (omega_m, w) are not written into `cosmologie`: that block also fixes Lenstool's
+    # kpc -> arcsec conversion, which must stay the fiducial one (SPEC 1); they go in a comment
+    unsupported = [k for k in model.priors if k.partition(".")[0] not in mass.names
+                   and not k.startswith("cosmology.")]
+    if unsupported:
+        raise ValueError(f"write_par: free parameters {unsupported} have no Lenstool keyword")
+    return mass, dict(model.priors)
+
+
+def read_par(path, likelihood=None):
+    """A :class:`curling.Model` from a Lenstool ``.par`` file.
+
+    The mass model comes from the ``potentiel`` (``profil 81``) and ``potfile`` blocks, the
+    cosmology from ``cosmologie``, the free parameters and priors from the ``limit`` and
+    ``cosmolimit`` blocks (flag 1 uniform, flag 3 Gaussian), the constraints from the ``image``
+    block's catalogue (``multfile``) with ``sigposArcsec``, and the likelihood from its
+    ``forme``: -1 the image plane (Lenstool policy), 0 or 4 the source plane.
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+    likelihood : str or object, optional
+        Override the likelihood that ``forme`` selects.
+
+    Returns
+    -------
+    curling.Model
+        With ``ndim = 0`` when nothing is free: ``model.log_likelihood(())`` is then the file's
+        lnL (Lenstool's normalisation ``-0.5 (chi2 + lhood0)``).
+    """
+    from ..model import Model
+    from ..parameters import Normal, Uniform
+    par = parse_par(path)
+    cosmo = par.cosmology()
+    mass = par.mass_model(cosmology=cosmo)
+    priors = {}
+    for f in par.free_parameters():
+        priors[f.name] = (Uniform(f.low, f.high) if f.prior == "uniform"
+                          else Normal(f.mean, f.sigma))
+    images = par.images()
+    if likelihood is None:
+        forme = par.forme
+        if forme == -1:
+            lk = ("image_plane", {"images": images})
+        elif forme in (0, 4):
+            lk = ("source_plane", {"images": images, "forme": int(forme)})
+        else:
+            raise LenstoolFormatError(par.path, par.block("image").line,
+                                      f"forme {forme} is not supported (curling has -1, 0, 4)")
+    else:
+        lk = (likelihood, {"images": images}) if isinstance(likelihood, str) else likelihood
+    return Model(mass, [lk], free=priors)
