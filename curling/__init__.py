@@ -17,7 +17,9 @@ from .data.pixels import PixelImage
 from .critical import caustics, critical_curves, einstein_radius
 from .model import Model
 from .parameters import LogUniform, Normal, ParameterSpace, Uniform, paper_priors
-from . import clusters, maps, critical, io, simulate, plugins, likelihoods
+from .results import Results
+from .optimize import find_map
+from . import clusters, maps, critical, io, simulate, plugins, likelihoods, parallel
 
 
 
@@ -40,5 +42,6 @@ __all__ = [
     "ImageFinder", "ImageSet", "Family", "Images", "Grid", "critical_curves", "caustics",
     "einstein_radius", "Sersic", "SersicPack", "PixelImage", "clusters", "maps", "critical",
     "io", "simulate", "Model", "ParameterSpace", "Uniform", "Normal", "LogUniform",
-    "paper_priors", "plugins", "likelihoods", "likelihood", "__version__",
+    "paper_priors", "plugins", "likelihoods", "likelihood", "Results", "find_map", "parallel",
+    "__version__",
 ]

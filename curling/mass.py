@@ -783,6 +783,12 @@ class MassModel:
         k = self._scalar1(xf, yf, "convergence") * self.dls_ds(zs_ref)
         return (k * self.sigma_crit(zs_ref)).reshape(shape)
 
+    def __getstate__(self):
+        # the cached image finders (meshes of ~1e5-1e6 cells) are rebuilt on demand, not pickled
+        state = dict(self.__dict__)
+        state.pop("_finders", None)
+        return state
+
     # -- image finding ----------------------------------------------------------------------
     def image_finder(self, z_s=None, *, cosmology=None, dls_ds=None, **settings):
         """The :class:`curling.images.ImageFinder` of this model for a source redshift.

@@ -67,3 +67,20 @@ def test_hand_written_file_gives_a_model():
     m = read_par(os.path.join(DATA, "lt_model.par"))
     assert "O1.x" in m.param_names and "cosmology.w" in m.param_names
     assert m.likelihoods[0].name == "image_plane"
+
+
+def test_predicted_images_catalogue(cluster, tmp_path):
+    """At the true model on the noise-free catalogue the predicted images are the true ones."""
+    from curling.io import predicted_images, read_images, write_predicted_images
+    pred = predicted_images(cluster.mass, cluster.true_images, mu_min=0.1)
+    for (name, z, r), fam in zip(pred, cluster.true_images):
+        assert name == fam.name and z == fam.z
+        inside = (np.abs(r.x) <= 36) & (np.abs(r.y) <= 36)
+        assert inside.sum() == len(fam)
+        for x, y in zip(fam.x, fam.y):
+            assert np.min(np.hypot(r.x - x, r.y - y)) < 1e-6
+    spec = curling.clusters.spec("a2744")
+    write_predicted_images(tmp_path / "pred.cat", cluster.mass, cluster.true_images,
+                           reference=(spec.ra, spec.dec))
+    back = read_images(tmp_path / "pred.cat", reference=(spec.ra, spec.dec))
+    assert sum(len(f) for f in back) == sum(len(r) for _, _, r in pred)

@@ -551,3 +551,69 @@ def write_potfile(path, members, reference=None, *, overwrite=True):
     with atomic_write(path, overwrite=overwrite) as tmp:
         with open(tmp, "w", encoding="utf-8") as fh:
             fh.write("\n".join(lines) + "\n")
+
+
+# ------------------------------------------------------------------------------------------
+# predicted images
+# ------------------------------------------------------------------------------------------
+def predicted_images(mass, images, cosmology=None, mu_min=0.0, **finder):
+    """The images a mass model predicts for the families of a catalogue.
+
+    For each family the source is the unweighted barycentre of its observed images mapped to the
+    source plane (as the image-plane likelihood does), and every image of that source is found
+    with the model's image finder (:meth:`curling.MassModel.images`).
+
+    Parameters
+    ----------
+    mass : curling.MassModel
+    images : curling.Images
+        The observed catalogue (it gives the families, their redshifts and positions).
+    cosmology : curling.Cosmology, optional
+        Cosmology of the distance ratios (default: the model's).
+    mu_min : float
+        Keep only predicted images with ``|mu| >= mu_min``.
+    **finder
+        Settings of the image finder (``domain``, ``cell``, ...).
+
+    Returns
+    -------
+    list of (family name, redshift, ImageSet)
+    """
+    out = []
+    for f in images:
+        bx, by = mass.ray_trace(f.x, f.y, f.z, cosmology=cosmology)
+        r = mass.images(float(np.mean(bx)), float(np.mean(by)), f.z, cosmology=cosmology,
+                        **finder)
+        keep = np.abs(r.mu) >= mu_min
+        out.append((f.name, f.z, type(r)(r.x[keep], r.y[keep], r.mu[keep], r.parity[keep],
+                                         r.residual[keep], r.beta)))
+    return out
+
+
+def write_predicted_images(path, mass, images, reference=None, cosmology=None, mu_min=0.1,
+                           overwrite=True, **finder):
+    """Write the predicted images of a catalogue's families as a Lenstool catalogue.
+
+    Columns ``id x y a b theta z mag`` with ids ``<family><letter>`` (brightest first), ``a = b =
+    0`` and ``mag = -2.5 log10 |mu|`` (the magnitude change of each image; Lenstool's convention
+    for predicted images); the header as in :func:`write_images`.
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+    mass, images, cosmology, mu_min, **finder
+        As in :func:`predicted_images` (default ``mu_min = 0.1``, the observed catalogue's cut).
+    reference : (float, float), optional
+        ``(RA0, DEC0)`` in degrees.
+    """
+    reference = _check_reference(reference, "write_predicted_images")
+    lines = [_reference_header(reference),
+             "# predicted images: id x y a b theta z mag (mag = -2.5 log10 |mu|)"]
+    for name, z, r in predicted_images(mass, images, cosmology, mu_min, **finder):
+        for k, (x, y, mu) in enumerate(zip(r.x, r.y, r.mu)):
+            suffix = chr(ord("a") + k) if k < 26 else f"z{k}"
+            lines.append(" ".join([f"{name}{suffix}", _fmt(x), _fmt(y), "0.0", "0.0", "0.0",
+                                   _fmt(z), _fmt(-2.5 * np.log10(abs(mu)))]))
+    with atomic_write(path, overwrite=overwrite) as tmp:
+        with open(tmp, "w", encoding="utf-8") as fh:
+            fh.write("\n".join(lines) + "\n")
