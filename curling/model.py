@@ -198,6 +198,25 @@ class Model:
             raise ValueError(f"values lack the free parameters {missing}")
         return np.array([float(values[n]) for n in self._names])
 
+    def mass_at(self, theta):
+        """The mass model and the cosmology at ``theta`` (or a dict of values).
+
+        Returns
+        -------
+        (MassModel, Cosmology)
+            The mass model with the free mass parameters replaced (kpc radii converted with the
+            fiducial cosmology, as in the fit) and the cosmology whose distance ratios the fit
+            used (the fiducial one with the sampled ``omega_m``, ``w``); evaluate it as
+            ``mass.magnification(x, y, z_s, cosmology=cosmology)``.
+        """
+        vals = dict(theta) if hasattr(theta, "keys") else dict(zip(self._names,
+                                                                    map(float, theta)))
+        mvals = {k: v for k, v in vals.items() if k.partition(".")[0] in self.mass.names}
+        mass = self.mass.replace(mvals) if mvals else self.mass
+        cos = {k.partition(".")[2]: v for k, v in vals.items() if k in COSMOLOGY_PARAMS}
+        cosmo = self.mass.cosmology.clone(**cos) if cos else self.mass.cosmology
+        return mass, cosmo
+
     # -- the probability ---------------------------------------------------------------------
     def log_prior(self, theta):
         """Sum of the log prior densities (``-inf`` outside the support)."""

@@ -46,3 +46,14 @@ def test_model_without_free_parameters(cluster):
     assert np.isfinite(v)
     assert v == pytest.approx(sum(curling.Model(cluster.mass, [curling.likelihood(n, cluster.true_images)]).log_likelihood(())
                                   for n in ("source_plane", "image_plane")), rel=1e-12)
+
+
+def test_mass_at_changes_only_what_is_free(cluster):
+    m = curling.Model.paper_setting(cluster, likelihood="source_plane")
+    th = m.theta_from(cluster.truth["params"])
+    th[m.param_names.index("halo1.sigma")] = 600.0
+    th[m.param_names.index("cosmology.w")] = -0.8
+    mass, cosmo = m.mass_at(th)
+    assert mass["halo1"].sigma == 600.0 and mass["halo2"] is cluster.mass["halo2"]
+    assert cosmo.w == -0.8 and cosmo.omega_m == 0.3
+    assert mass.arcsec_per_kpc == cluster.mass.arcsec_per_kpc   # fiducial kpc conversion
