@@ -270,6 +270,86 @@ def _simulate_run(args):
 
 
 # ------------------------------------------------------------------------------------------
+# curling fit
+# ------------------------------------------------------------------------------------------
+def _positive_int(text):
+    try:
+        v = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected an integer, got {text!r}") from None
+    if v < 1:
+        raise argparse.ArgumentTypeError(f"expected an integer >= 1, got {text!r}")
+    return v
+
+
+def _fit_arguments(p):
+    from .runs import LIKELIHOODS
+
+    p.add_argument("run", metavar="DIR", type=Path,
+                   help="run directory written by 'curling simulate' (holds truth.json and the "
+                        "observations); the fit goes to DIR/fits/LIKELIHOOD-SAMPLER/")
+    p.add_argument("--likelihood", action="append", choices=LIKELIHOODS, metavar="NAME",
+                   help=f"likelihood, one of {', '.join(LIKELIHOODS)}; give it twice for a joint "
+                        "fit (the log-likelihoods add). Default: image_plane")
+    p.add_argument("--sampler", choices=("emcee", "dynesty"), default="emcee",
+                   help="sampler plugin (default: emcee)")
+    p.add_argument("--setting", choices=("short", "paper"), default="short",
+                   help="short: emcee 24 walkers x 150 steps (50 burn-in), dynesty 60 live points "
+                        "(minutes; the report flags such chains as unconverged); paper: 100 walkers "
+                        "x 10000 steps (3000 burn-in), dynesty 500 live points (default: short)")
+    p.add_argument("--nwalkers", type=_positive_int, default=None, help="emcee walkers")
+    p.add_argument("--nsteps", type=_positive_int, default=None, help="emcee steps per walker")
+    p.add_argument("--burn", type=int, default=None, help="emcee steps discarded at the start")
+    p.add_argument("--nlive", type=_positive_int, default=None, help="dynesty live points")
+    p.add_argument("--dlogz", type=_positive_float, default=None,
+                   help="dynesty stopping criterion on the remaining evidence")
+    p.add_argument("--start", choices=("truth", "map", "prior"), default="truth",
+                   help="emcee walkers: in a small ball around the input model (default; a quick "
+                        "check of the posterior, not of the search), around a MAP fit, or drawn "
+                        "from the prior (the paper's blind start; use the paper setting)")
+    p.add_argument("--seed", type=_seed, default=0, metavar="N", help="sampler seed (default 0)")
+    p.add_argument("--processes", type=_positive_int, default=1, metavar="N",
+                   help="worker processes (multiprocessing; default 1). For several nodes use "
+                        "MPI, see docs/mpi.md")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+
+
+def _fit_run(args):
+    from .runs import PAPER, SHORT, RunDir, fit
+
+    t0 = time.perf_counter()
+    try:
+        run = RunDir(args.run)
+    except ValueError as exc:
+        raise CliError(str(exc)) from None
+    lk = args.likelihood or ["image_plane"]
+    if len(set(lk)) != len(lk):
+        raise CliError(f"--likelihood given twice with the same name: {lk}")
+    lk = lk[0] if len(lk) == 1 else lk
+    opts = dict((PAPER if args.setting == "paper" else SHORT)[args.sampler])
+    given = {k: getattr(args, k) for k in ("nwalkers", "nsteps", "burn", "nlive", "dlogz")
+             if getattr(args, k) is not None}
+    wrong = [k for k in given if k not in SHORT[args.sampler]]
+    if wrong:
+        raise CliError(f"option(s) {['--' + k for k in wrong]} do not apply to the "
+                       f"{args.sampler} sampler")
+    opts.update(given)
+    if args.sampler == "emcee" and not 0 <= opts["burn"] < opts["nsteps"]:
+        raise CliError(f"--burn must be in [0, nsteps); got burn={opts['burn']}, "
+                       f"nsteps={opts['nsteps']}")
+    print(f"curling fit: {run.path}, likelihood {lk}, sampler {args.sampler} {opts}")
+    try:
+        res, out = fit(run, lk, args.sampler, opts, start=args.start, seed=args.seed,
+                       processes=args.processes, progress=not args.quiet)
+    except ValueError as exc:
+        raise CliError(str(exc)) from None
+    print(res.summary())
+    print(f"  results: {out}/results.h5")
+    print(f"  done in {time.perf_counter() - t0:.1f} s")
+    return 0
+
+
+# ------------------------------------------------------------------------------------------
 # the registry and the entry point
 # ------------------------------------------------------------------------------------------
 #: name -> Subcommand; fit, report, demo, bench come with the modelling issues
@@ -292,6 +372,15 @@ SUBCOMMANDS = {
                     "noise-free truth (pixels.fits, with a sky WCS), the member and source "
                     "catalogues, the true parameters (truth.json) and a figure of the field.",
         add_arguments=_simulate_arguments, run=_simulate_run),
+    "fit": Subcommand(
+        help="fit a simulated cluster with a likelihood and a sampler",
+        description="Fit the paper's model (Cluster Halo 1's seven parameters and Omega_m, w free, "
+                    "SPEC 7 priors; everything else fixed at its input value) to the observations "
+                    "in a run directory, with the image-plane, source-plane or pixelated "
+                    "likelihood (or several: a joint fit) and emcee or dynesty. Writes "
+                    "DIR/fits/LIKELIHOOD-SAMPLER/results.h5 (and a checkpoint: an interrupted fit "
+                    "resumes) and prints the posterior summary.",
+        add_arguments=_fit_arguments, run=_fit_run),
 }
 
 
