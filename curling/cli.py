@@ -350,6 +350,20 @@ def _fit_run(args):
 
 
 # ------------------------------------------------------------------------------------------
+# curling bench
+# ------------------------------------------------------------------------------------------
+def _bench_arguments(p):
+    p.add_argument("--repeat", type=_positive_int, default=20, metavar="N",
+                   help="timed repetitions per operation (median reported; default 20)")
+
+
+def _bench_run(args):
+    from .bench import run
+    run(repeat=args.repeat)
+    return 0
+
+
+# ------------------------------------------------------------------------------------------
 # the registry and the entry point
 # ------------------------------------------------------------------------------------------
 #: name -> Subcommand; fit, report, demo, bench come with the modelling issues
@@ -381,6 +395,13 @@ SUBCOMMANDS = {
                     "DIR/fits/LIKELIHOOD-SAMPLER/results.h5 (and a checkpoint: an interrupted fit "
                     "resumes) and prints the posterior summary.",
         add_arguments=_fit_arguments, run=_fit_run),
+    "bench": Subcommand(
+        help="time the headline operations on this machine against their targets",
+        description="Median timings of the lensing core (dPIE and cluster deflections on 400 x "
+                    "400 points, distance ratios), the image finder and the point likelihoods on "
+                    "the A2744-like mock cluster, with the targets of the issues. The full suite "
+                    "with baseline rows: python -m pytest benchmarks --benchmark-only.",
+        add_arguments=_bench_arguments, run=_bench_run),
 }
 
 

@@ -109,3 +109,16 @@ def test_simulate_command(tmp_path, capsys):
     assert len(back["images"]) == 3 and back["pixel_image"].data.shape == (400, 400)
     assert main(["simulate", "coma", "--out", str(out)]) == 2
     assert "available clusters" in capsys.readouterr().err
+
+
+def test_bench_command(capsys):
+    from curling.cli import main
+    assert main(["bench", "--repeat", "1"]) == 0
+    out = capsys.readouterr().out
+    assert "A2744-like (230 lenses)" in out and "target" in out
+
+
+def test_fit_command_errors(tmp_path, capsys):
+    from curling.cli import main
+    assert main(["fit", str(tmp_path / "none")]) == 2
+    assert "not a run directory" in capsys.readouterr().err
