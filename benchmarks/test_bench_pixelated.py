@@ -61,3 +61,19 @@ def test_pixelated_baseline_recompute_everything(benchmark, cluster):
         return np.sum(((img.data - model_img) / img.noise) ** 2)
 
     benchmark.pedantic(full, rounds=3, iterations=1)
+
+
+@pytest.mark.parametrize("interpolate", [True, False])
+@pytest.mark.benchmark(group="pixelated-a2744-400x400")
+def test_pixelated_log_prob_adaptive(benchmark, cluster, interpolate):
+    """s = 3 with the adaptive sampling (tolerance 1e-3 sigma per pixel), with and without the
+    interpolated free deflection."""
+    src = [x.sersic() for x in cluster.modelling_sources]
+    lk = Pixelated(cluster.pixel_image, src, subsample=3, adaptive=True, interpolate=interpolate)
+    m = Model(cluster.mass, [lk], curling.paper_priors(cluster.truth))
+    f = _cycle(m, _thetas(m, cluster))
+    f()
+    benchmark.extra_info["interpolate"] = interpolate
+    v = benchmark(f)
+    benchmark.extra_info["n_busy"] = lk.last_n_busy
+    assert np.isfinite(v)

@@ -402,3 +402,68 @@ class SersicPack:
     def total_flux(self):
         """Total flux of each source, e-/s (array)."""
         return np.array([s.total_flux(self.zero_point) for s in self.sources])
+
+    def radial_tables(self, n_table=4096):
+        """Monotone tables of each source's (cored, truncated) profile against the elliptical
+        radius, the input of the adaptive renderer (:func:`curling.kernels.sersic.adaptive_pixels`).
+
+        The profile as the kernels evaluate it, ``I(R)`` (core cap for R < core, Sérsic up to the
+        truncation radius R_t, 0 beyond), is non-increasing in the elliptical radius R (the cap
+        starts at ``I(core)`` and ``cap1 >= 0``). Nodes ``R_i = R_max (i/N)^2`` (dense near the
+        centre). For R in ``[R_i, R_{i+1})``: ``T[i+1] <= I(R) <= T[i]``.
+
+        Parameters
+        ----------
+        n_table : int
+            N (the tables have N + 1 entries).
+
+        Returns
+        -------
+        r_max : 1-D array (nsrc,), arcsec
+            Last node: R_t when truncated, else the radius where I = I_e e^-700 (the kernels' exp
+            clamps below that; beyond it every bound uses 0 and the slack ``amp e^-700``).
+        table : 2-D array (nsrc, N + 1), e-/s/arcsec^2
+            ``I(R_i)``.
+        gsup : 2-D array (nsrc, N + 1), e-/s/arcsec^3
+            ``sup_{R >= R_i} |dI/dR|`` (closed form: the cap's slope rises to ``2 cap1 / core``;
+            beyond the core ``|I'| = I (b/n) (R/R_e)^(1/n) / R`` is unimodal with its peak at
+            ``R* = R_e ((1 - n)/b)^n`` for n < 1, decreasing for n >= 1).
+        r_trunc : 1-D array (nsrc,), arcsec
+            Truncation radius (inf when not truncated).
+        """
+        N = int(n_table)
+        k = len(self)
+        r_max = np.empty(k)
+        r_trunc = np.empty(k)
+        table = np.empty((k, N + 1))
+        gsup = np.empty((k, N + 1))
+        frac = (np.arange(N + 1) / N) ** 2
+        for j, s in enumerate(self.sources):
+            n, b, re = s.n, s.b_n, s.r_eff
+            rt = s.truncation_radius(self.truncation) if self.truncation > 0 else math.inf
+            rmax = rt if math.isfinite(rt) else re * (1.0 + 700.0 / b) ** n
+            rc = self.core
+            amp = float(self.amp[j])
+            c0, c1 = float(self.cap0[j]), float(self.cap1[j])
+            R = rmax * frac
+            with np.errstate(divide="ignore", over="ignore", invalid="ignore"):
+                ser = amp * np.exp(-b * (R / re) ** (1.0 / n))
+                core = c0 + c1 * (1.0 - (R / rc) ** 2) if rc > 0 else ser
+                T = np.where(R < rc, core, ser)
+
+                def g(r):
+                    r = np.asarray(r, dtype=float)
+                    v = amp * np.exp(-b * (r / re) ** (1.0 / n)) * (b / n) * (r / re) ** (1.0 / n) / r
+                    return np.where(r > 0, v, 0.0 if n < 0.5 else (amp * b / re if n == 0.5
+                                                                   else math.inf))
+            peak = re * ((1.0 - n) / b) ** n if n < 1.0 else 0.0
+            lo = np.maximum(R, rc)
+            with np.errstate(divide="ignore", over="ignore", invalid="ignore"):
+                gs = np.where(lo <= peak, g(peak) if peak > 0 else 0.0, g(lo))
+            if rc > 0:
+                gs = np.where(R < rc, np.maximum(gs, 2.0 * c1 / rc), gs)
+            r_max[j] = rmax
+            r_trunc[j] = rt
+            table[j] = T
+            gsup[j] = gs
+        return r_max, table, gsup, r_trunc

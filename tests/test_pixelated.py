@@ -157,3 +157,40 @@ def test_bad_input(cluster):
     noise[3, 4] = 0.0
     with pytest.raises(ValueError):
         PixelImage(img.data, noise, 0.18)
+
+
+def _state(m, lk, theta):
+    from curling.likelihoods.base import State
+    p = dict(zip(m.param_names, theta))
+    dls = curling.cosmology.dls_ds_fast(m.fast.mass.z_lens, lk.redshifts, p["cosmology.omega_m"],
+                                        p["cosmology.w"], np.empty(len(lk.redshifts)))
+    return State(p, dls, m.fast.packs(p), m.fast)
+
+
+@pytest.mark.parametrize("interpolate", [False, True])
+def test_adaptive_within_its_bound(cluster, interpolate):
+    """Adaptive sampling (and the interpolated free deflection) against full 3 x 3 sampling:
+    every pixel within its reported bound, and the bound within tolerance * sigma."""
+    src = [s.sersic() for s in cluster.modelling_sources]
+    img = cluster.pixel_image
+    full = Pixelated(img, src, subsample=3)
+    tau = 1e-2
+    ad = Pixelated(img, src, subsample=3, adaptive=True, tolerance=tau, interpolate=interpolate)
+    m1 = Model(cluster.mass, [full], curling.paper_priors(cluster.truth))
+    m2 = Model(cluster.mass, [ad], curling.paper_priors(cluster.truth))
+    rng = np.random.default_rng(5)
+    thetas = [m1.theta_from(cluster.truth["params"])] + list(m1.space.sample(rng, 2))
+    for th in thetas:
+        a = full.model_image(_state(m1, full, th))
+        b = ad.model_image(_state(m2, ad, th))
+        assert ad.last_n_busy > 0
+        assert np.all(np.abs(a - b) <= ad.last_bound * (1 + 1e-9) + 1e-14)
+        assert np.all(ad.last_bound <= tau * img.noise * (1 + 1e-9))
+
+
+def test_adaptive_chi2_per_pixel_at_truth_is_one(cluster):
+    model = Model.paper_setting(cluster, likelihood="pixelated", options={"adaptive": True})
+    th = model.theta_from(cluster.truth["params"])
+    n = model.likelihoods[0].n_pixels
+    chi2 = _chi2(model, th)
+    assert abs(chi2 - n) < 4 * math.sqrt(2 * n), (chi2 / n)

@@ -27,7 +27,10 @@ import math
 import numpy as np
 from numba import prange
 
-from ..data.pixels import PixelImage
+from ..data.pixels import PixelImage, pixel_centers
+from ..fastmass import FastMass
+from ..kernels import interp as _ki
+from ..kernels import sersic as _ks
 from ..kernels._jit import pjit
 from ..sources import Sersic, SersicPack
 from .base import Likelihood
@@ -65,12 +68,30 @@ class Pixelated(Likelihood):
         Relative Sérsic truncation (see the module docstring); 0 for brute force.
     zero_point : float, AB mag
         Magnitude of 1 e-/s.
+    adaptive : bool
+        Adaptive sampling (module docstring): pixels whose light provably varies by less than
+        ``tolerance * sigma_pix`` over their sub-pixels take a table value, the others are
+        sampled ``s x s``. False: every pixel ``s x s``.
+    tolerance : float (>= 0), units of the pixel's noise sigma
+        tau: bound on ``|model - model(full s x s)|`` per pixel, ``tau sigma_pix``.
+    interpolate : bool
+        Evaluate the free dPIE components' deflection exactly on a node grid of spacing
+        ``interp_step`` pixels and interpolate it (bicubic) to the pixel centres and sub-pixels
+        (module docstring). Needs ``adaptive``; False: exact everywhere.
+    interp_step : int >= 1
+        Node spacing in pixels.
+    interp_max_error : float, arcsec, optional
+        Largest certified interpolation error accepted (default ``0.01 * pixel_scale``); above
+        it the free deflection is evaluated exactly at the pixel centres for that call.
+    n_table : int
+        Nodes of the radial tables of the sources (:meth:`SersicPack.radial_tables`).
     """
 
     name = "pixelated"
 
     def __init__(self, image, sources, subsample=3, core="auto", truncation=1e-8,
-                 zero_point=28.0):
+                 zero_point=28.0, *, adaptive=False, tolerance=1e-3, interpolate=True,
+                 interp_step=2, interp_max_error=None, n_table=4096):
         from ..simulate import _core_radius, _pack
         if not isinstance(image, PixelImage):
             raise TypeError(f"pixelated: image must be a curling.PixelImage, got "
@@ -95,6 +116,36 @@ class Pixelated(Likelihood):
         self.n_pixels = int(self._used.sum())
         self.lhood0 = float(np.sum(np.log(2.0 * math.pi * noise[self._used] ** 2)))
         self._cache = None
+        self.adaptive = bool(adaptive)
+        self.interpolate = bool(interpolate) and self.adaptive
+        tau = float(tolerance)
+        if not (math.isfinite(tau) and tau >= 0):
+            raise ValueError(f"pixelated: tolerance (units of the pixel noise) must be finite and "
+                             f">= 0, got {tolerance!r}")
+        self.tolerance = tau
+        if isinstance(interp_step, bool) or not isinstance(interp_step, (int, np.integer)) \
+                or interp_step < 1:
+            raise ValueError(f"pixelated: interp_step must be an integer >= 1 (pixels), got "
+                             f"{interp_step!r}")
+        self.interp_step = int(interp_step)
+        ps = image.pixel_scale
+        self.interp_max_error = 0.01 * ps if interp_max_error is None else float(interp_max_error)
+        self._noise = np.ascontiguousarray(noise, dtype=float)
+        area = ps * ps
+        tol = tau * self._noise / area
+        if image.psf is None:
+            tol = np.where(self._used, tol, np.inf)  # unused pixels: any bounded value will do
+        self._tol_sb = np.ascontiguousarray(tol)
+        self._tables = self.pack.radial_tables(int(n_table))
+        self._jump = np.ascontiguousarray(
+            np.where(np.isfinite(self._tables[3]), self.pack.truncation * self.pack.i_e, 0.0))
+        #: per-pixel error bound of the last :meth:`model_image` against full s x s sampling
+        #: (e-/s per pixel; None when the adaptive path was not used)
+        self.last_bound = None
+        #: certified interpolation error of the free deflection in the last call (arcsec)
+        self.last_interp_error = None
+        #: number of pixels sampled s x s in the last call
+        self.last_n_busy = None
 
     def setup(self, context):
         """Cache the fixed components' deflection at every sub-pixel."""
@@ -104,14 +155,50 @@ class Pixelated(Likelihood):
                              f"(z_lens = {context.z_lens})")
         tx, ty = self.image.subpixel_coordinates(self.subsample)
         self._cache = context.fast.at(tx, ty)
+        self._fast = context.fast
+        if not self.adaptive:
+            return
+        img = self.image
+        ny, nx = img.shape
+        ps = img.pixel_scale
+        s = self.subsample
+        xc, yc = pixel_centers(img.shape, ps, img.center)
+        self._xc0, self._yc0 = float(xc[0]), float(yc[0])
+        X, Y = np.meshgrid(xc, yc)
+        self._centres = context.fast.at(X.ravel(), Y.ravel())
+        c = self._centres
+        nsub = s * s
+        dax = self._cache.ax0.reshape(-1, nsub) - c.ax0[:, None]
+        day = self._cache.ay0.reshape(-1, nsub) - c.ay0[:, None]
+        self._spread_fix = np.ascontiguousarray(np.sqrt(dax ** 2 + day ** 2).max(axis=1))
+        self._dmax = math.sqrt(2.0) * (s - 1) / (2.0 * s) * ps
+        self._offsets = np.arange(nsub)
+        # node grid of the free deflection: node (0, 0) two steps before the first pixel centre,
+        # one step beyond the sub-pixels' reach plus the stencil's two
+        h = self.interp_step * ps
+        self._h = h
+        self._gx0 = float(xc[0]) - 2.0 * h
+        self._gy0 = float(yc[0]) - 2.0 * h
+        nnx = int(math.ceil((xc[-1] + 0.5 * ps - self._gx0) / h)) + 3
+        nny = int(math.ceil((yc[-1] + 0.5 * ps - self._gy0) / h)) + 3
+        gx, gy = np.meshgrid(self._gx0 + h * np.arange(nnx), self._gy0 + h * np.arange(nny))
+        self._nodes = (np.ascontiguousarray(gx.ravel()), np.ascontiguousarray(gy.ravel()),
+                       (nny, nnx))
+        self._box = (float(xc[0]), float(xc[-1]), float(yc[0]), float(yc[-1]))
 
     def model_image(self, state):
         """The model image (e-/s per pixel, shape of the data) at ``state``."""
         from ..simulate import convolve, render_pixels
-        c = self._cache
-        ax, ay = c.deflection1(state.packs)
-        img = render_pixels(c.x, c.y, ax, ay, np.asarray(state.dls_ds, dtype=float), self.pack,
-                            self.subsample, self.image.pixel_scale)
+        packs = state.packs
+        dls = np.asarray(state.dls_ds, dtype=float)
+        if self.adaptive and all(k == "dpie" for k in packs):
+            img = self._adaptive_image(packs, dls)
+        else:
+            c = self._cache
+            ax, ay = c.deflection1(packs)
+            img = render_pixels(c.x, c.y, ax, ay, dls, self.pack, self.subsample,
+                                self.image.pixel_scale)
+            self.last_bound = None
         img = img.reshape(self.image.shape)
         if self.image.psf is not None:
             img = convolve(img, self.image.psf)
@@ -125,3 +212,111 @@ class Pixelated(Likelihood):
     def log_likelihood(self, state):
         """``-0.5 (chi2 + sum ln 2 pi sigma^2)``."""
         return -0.5 * (self.chi2(state) + self.lhood0)
+
+    # -- the adaptive path -------------------------------------------------------------------
+    def _free_rows(self, packs):
+        rows = packs.get("dpie")
+        if rows is None:
+            z = np.zeros(0)
+            return (z,) * 8
+        return rows
+
+    def _certify(self, gx, gy, packs, rows):
+        """Certified bound (arcsec) on the interpolation error of the free deflection: twice the
+        largest error found at check points where it peaks (around each free lens' centre,
+        clamped into the field: mid-cells of the 6 x 6 nearest node cells, and rings of 1/2 to
+        6 minor core radii)."""
+        h = self._h
+        x_lo, x_hi, y_lo, y_hi = self._box
+        px, py = [], []
+        frac = np.array([0.25, 0.5, 0.75])
+        for m in range(rows[0].size):
+            cx = min(max(rows[0][m], x_lo), x_hi)
+            cy = min(max(rows[1][m], y_lo), y_hi)
+            j0 = math.floor((cx - self._gx0) / h)
+            i0 = math.floor((cy - self._gy0) / h)
+            cj = (j0 + np.arange(-3, 3))[:, None] + frac[None, :]
+            ci = (i0 + np.arange(-3, 3))[:, None] + frac[None, :]
+            A, B = np.meshgrid(cj.ravel(), ci.ravel())
+            px.append(self._gx0 + h * A.ravel())
+            py.append(self._gy0 + h * B.ravel())
+            e = rows[4][m]
+            minor = max(rows[5][m] * (1.0 - e), h)
+            r = minor * np.array([0.5, 1.0, 1.5, 2.0, 3.0, 4.0, 6.0])
+            ang = np.linspace(0.0, 2.0 * math.pi, 16, endpoint=False)
+            R, T = np.meshgrid(r, ang)
+            qx = rows[0][m] + (R * np.cos(T)).ravel()
+            qy = rows[1][m] + (R * np.sin(T)).ravel()
+            # shift to the middle of their cell (the error of the rule peaks there)
+            qx = self._gx0 + h * (np.floor((qx - self._gx0) / h) + 0.5)
+            qy = self._gy0 + h * (np.floor((qy - self._gy0) / h) + 0.5)
+            px.append(np.clip(qx, x_lo, x_hi))
+            py.append(np.clip(qy, y_lo, y_hi))
+        if not px:
+            return 0.0
+        px = np.ascontiguousarray(np.concatenate(px))
+        py = np.ascontiguousarray(np.concatenate(py))
+        ex, ey = np.zeros(px.size), np.zeros(px.size)
+        FastMass.add_deflection(packs, px, py, ex, ey)
+        ix, iy = np.zeros(px.size), np.zeros(px.size)
+        _ki.bicubic_add_serial(gx, gy, self._gx0, self._gy0, self._h, px, py, ix, iy)
+        err = np.sqrt((ix - ex) ** 2 + (iy - ey) ** 2)
+        return 2.0 * float(err.max())
+
+    def _adaptive_image(self, packs, dls):
+        img = self.image
+        ny, nx = img.shape
+        ps = img.pixel_scale
+        s = self.subsample
+        nsub = s * s
+        c = self._centres
+        rows = self._free_rows(packs)
+        axc = c.ax0.copy()
+        ayc = c.ay0.copy()
+        err = 0.0
+        nodes = None
+        if self.interpolate and rows[0].size:
+            NX, NY, shape = self._nodes
+            gx = np.zeros(NX.size)
+            gy = np.zeros(NX.size)
+            FastMass.add_deflection(packs, NX, NY, gx, gy)
+            gx = gx.reshape(shape)
+            gy = gy.reshape(shape)
+            err = self._certify(gx, gy, packs, rows)
+            if err <= self.interp_max_error:
+                nodes = (gx, gy)
+                _ki.bicubic_add(gx, gy, self._gx0, self._gy0, self._h, c.x, c.y, axc, ayc)
+            else:
+                err = 0.0
+        if nodes is None and rows[0].size:
+            FastMass.add_deflection(packs, c.x, c.y, axc, ayc)
+        self.last_interp_error = err
+        npix = nx * ny
+        out = np.empty(npix)
+        bound = np.empty(npix)
+        busy = np.empty(npix, dtype=np.uint8)
+        p = self.pack
+        rmax, table, gsup, rtrunc = self._tables
+        _ks.adaptive_pixels(nx, ny, self._xc0, self._yc0, ps, axc, ayc, self._spread_fix,
+                            self._dmax, rows[0], rows[1], rows[4], rows[5], rows[6], rows[7],
+                            err, dls, p.x0, p.y0, p.cos_p, p.sin_p, p.inv_q, rmax, table, gsup,
+                            rtrunc, self._jump, self._tol_sb, ps * ps, out, busy, bound)
+        idx = np.flatnonzero(busy)
+        self.last_n_busy = int(idx.size)
+        if idx.size:
+            from ..simulate import render_pixels
+            sub = (idx[:, None] * nsub + self._offsets[None, :]).ravel()
+            cc = self._cache
+            tx = cc.x[sub]
+            ty = cc.y[sub]
+            ax = cc.ax0[sub]
+            ay = cc.ay0[sub]
+            exact = nodes is None or float(np.max(bound[idx] / self._noise[idx])) > self.tolerance
+            if exact:
+                FastMass.add_deflection(packs, tx, ty, ax, ay)
+                bound[idx] = 0.0
+            else:
+                _ki.bicubic_add(nodes[0], nodes[1], self._gx0, self._gy0, self._h, tx, ty, ax, ay)
+            out[idx] = render_pixels(tx, ty, ax, ay, dls, self.pack, s, ps)
+        self.last_bound = bound.reshape(img.shape)
+        return out
