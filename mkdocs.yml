@@ -15,4 +15,5 @@ nav:
   - Writing a plugin: plugins.md
   - Sampling: sampling.md
   - Running with MPI: mpi.md
+  - Analyses: analysis.md
   - Lenstool files: lenstool.md

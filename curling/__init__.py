@@ -20,6 +20,7 @@ from .parameters import LogUniform, Normal, ParameterSpace, Uniform, paper_prior
 from .results import Results
 from .optimize import find_map
 from . import clusters, maps, critical, io, simulate, plugins, likelihoods, parallel
+from . import analysis, figures
 
 
 
@@ -43,5 +44,6 @@ __all__ = [
     "einstein_radius", "Sersic", "SersicPack", "PixelImage", "clusters", "maps", "critical",
     "io", "simulate", "Model", "ParameterSpace", "Uniform", "Normal", "LogUniform",
     "paper_priors", "plugins", "likelihoods", "likelihood", "Results", "find_map", "parallel",
+    "analysis", "figures",
     "__version__",
 ]
