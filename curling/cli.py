@@ -350,6 +350,93 @@ def _fit_run(args):
 
 
 # ------------------------------------------------------------------------------------------
+# curling report
+# ------------------------------------------------------------------------------------------
+def _report_arguments(p):
+    p.add_argument("run", metavar="DIR", type=Path,
+                   help="run directory with fits (DIR/fits/*/results.h5); the report goes to "
+                        "DIR/report/")
+    p.add_argument("--draws", type=_positive_int, default=200, metavar="N",
+                   help="posterior draws of the mass-profile bands (default 200; the paper: 2000)")
+    p.add_argument("--zs", type=_positive_float, default=10.0, metavar="Z",
+                   help="source redshift of the magnification analysis (default 10)")
+
+
+def _report_run(args):
+    import warnings
+
+    from .report import report
+    from .runs import RunDir
+
+    try:
+        run = RunDir(args.run)
+    except ValueError as exc:
+        raise CliError(str(exc)) from None
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        try:
+            path = report(run, n_draws=args.draws, z_s=args.zs)
+        except ValueError as exc:
+            raise CliError(str(exc)) from None
+    with open(path) as fh:
+        print(fh.read())
+    return 0
+
+
+# ------------------------------------------------------------------------------------------
+# curling demo
+# ------------------------------------------------------------------------------------------
+def _demo_arguments(p):
+    p.add_argument("--out", type=Path, default=Path("curling-demo"), metavar="DIR",
+                   help="run directory (default ./curling-demo)")
+    p.add_argument("--seed", type=_seed, default=0, metavar="N",
+                   help="seed of the simulation and the chains (default 0); the same seed gives "
+                        "the same numbers")
+    p.add_argument("--setting", choices=("short", "paper"), default="short",
+                   help="short (default, minutes on a laptop; the chains are flagged unconverged) "
+                        "or the paper's setting (hours to days)")
+    p.add_argument("--quiet", action="store_true", help="no progress bars")
+
+
+def _demo_run(args):
+    import warnings
+
+    from .clusters import load
+    from .report import report
+    from .runs import PAPER, SHORT, fit
+
+    t0 = time.perf_counter()
+    stages = []
+    print(f"curling demo: the A2744-like mock cluster, seed {args.seed}, {args.setting} setting, "
+          f"in {args.out}")
+    try:
+        args.out.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise CliError(f"cannot create {str(args.out)!r}: {exc}", 1) from None
+    c = load("a2744", seed=args.seed)
+    c.save(args.out, figure=True, all_sources=False)
+    stages.append(("simulate", time.perf_counter() - t0))
+    opts = (PAPER if args.setting == "paper" else SHORT)["emcee"]
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        for lk in ("image_plane", "pixelated"):
+            t1 = time.perf_counter()
+            print(f"  fitting with the {lk} likelihood ({opts})")
+            fit(args.out, lk, "emcee", dict(opts), start="truth", seed=args.seed,
+                progress=not args.quiet)
+            stages.append((f"fit {lk}", time.perf_counter() - t1))
+        t1 = time.perf_counter()
+        path = report(args.out)
+        stages.append(("report", time.perf_counter() - t1))
+    with open(path) as fh:
+        print(fh.read())
+    for name, dt in stages:
+        print(f"  {name:20s} {dt:8.1f} s")
+    print(f"  total {time.perf_counter() - t0:.1f} s; everything is in {args.out}")
+    return 0
+
+
+# ------------------------------------------------------------------------------------------
 # curling bench
 # ------------------------------------------------------------------------------------------
 def _bench_arguments(p):
@@ -395,6 +482,23 @@ SUBCOMMANDS = {
                     "DIR/fits/LIKELIHOOD-SAMPLER/results.h5 (and a checkpoint: an interrupted fit "
                     "resumes) and prints the posterior summary.",
         add_arguments=_fit_arguments, run=_fit_run),
+    "report": Subcommand(
+        help="figures and headline numbers of the fits in a run directory",
+        description="For every fit in DIR/fits: the posterior against the input values with "
+                    "convergence flags, the image-plane rms and residuals, the magnification "
+                    "maps at z_s = 10 against the input model (relative error, area against "
+                    "delta mu, conditional median, the bias at mu = 10 and 1000), the mass "
+                    "profile with 68/95% bands, the (Omega_m, w) posterior, and point against "
+                    "pixelated posteriors. Writes DIR/report/summary.md (with the paper's "
+                    "numbers beside ours) and the figures.",
+        add_arguments=_report_arguments, run=_report_run),
+    "demo": Subcommand(
+        help="the main job: simulate the A2744-like cluster, fit it two ways, report",
+        description="Simulate the A2744-like mock cluster, fit it with the image-plane and the "
+                    "pixelated likelihoods (emcee; the short setting starts the walkers near "
+                    "the input model and runs minutes, the report flags its chains as "
+                    "unconverged), and write the report. Deterministic for a seed.",
+        add_arguments=_demo_arguments, run=_demo_run),
     "bench": Subcommand(
         help="time the headline operations on this machine against their targets",
         description="Median timings of the lensing core (dPIE and cluster deflections on 400 x "

@@ -122,3 +122,26 @@ def test_fit_command_errors(tmp_path, capsys):
     from curling.cli import main
     assert main(["fit", str(tmp_path / "none")]) == 2
     assert "not a run directory" in capsys.readouterr().err
+
+
+def test_fit_and_report_commands(tmp_path, capsys):
+    """simulate -> fit (a tiny chain) -> report, and the fit resumes from its checkpoint."""
+    import json
+    from curling.cli import main
+    run = tmp_path / "run"
+    assert main(["simulate", "a2744", "--modelling-only", "--no-figure", "--out", str(run)]) == 0
+    args = ["fit", str(run), "--likelihood", "source_plane", "--nwalkers", "20", "--nsteps",
+            "12", "--burn", "2", "--quiet"]
+    assert main(args) == 0
+    fit_dir = run / "fits" / "source_plane-emcee"
+    assert (fit_dir / "results.h5").exists() and (fit_dir / "checkpoint.h5").exists()
+    meta = json.loads((fit_dir / "fit.json").read_text())
+    assert meta["options"]["nsteps"] == 12
+    assert main(["report", str(run), "--draws", "5"]) == 0
+    summary = (run / "report" / "summary.md").read_text()
+    assert "unconverged" in summary and "bias at mu = 10" in summary
+    assert (run / "report" / "source_plane-emcee_mass_profile.png").exists()
+    capsys.readouterr()
+    assert main(["fit", str(run), "--sampler", "emcee", "--nlive", "10"]) == 2
+    assert "do not apply" in capsys.readouterr().err
+    assert main(["report", str(tmp_path)]) == 2

@@ -1,0 +1,178 @@
+"""``curling report``: figures and a table of the headline numbers for the fits of a run directory.
+
+For every fit in ``DIR/fits/`` (see :mod:`curling.runs`): the posterior summary against the input
+values with convergence diagnostics (a chain shorter than 50 autocorrelation times is flagged
+*unconverged*), the image-plane rms and per-image residuals of the minimum-chi2 model, the
+magnification maps at z_s = 10 of the minimum-chi2 model and of the posterior medians against the
+input model (relative error maps, area against delta mu, the conditional median and the relative
+bias at mu = 10 and 1000), the enclosed-mass profile with its 68/95% bands, and the (Omega_m, w)
+posterior. With a point and a pixelated fit, their posteriors are overlaid (paper Fig. 3).
+Everything goes to ``DIR/report/`` with ``summary.md`` holding the numbers next to the paper's.
+"""
+from __future__ import annotations
+
+import json
+import os
+import time
+
+import numpy as np
+
+from . import analysis, figures
+from .critical import critical_curves
+from .maps import Grid
+from .results import Results
+from .runs import RunDir, build_model
+
+__all__ = ["report", "PAPER_NUMBERS"]
+
+#: the paper's headline numbers (SPEC 7; one random realisation: compare the pattern)
+PAPER_NUMBERS = {
+    "bias_mu10": {"point": 0.005, "pixelated": 0.0007},
+    "bias_mu1000": {"point": 0.4624, "pixelated": 0.0009},
+    "stacked_point_cosmology": "Omega_m = 0.28 +- 0.04, w = -0.97 +- 0.16",
+    "pixelated_cosmology": "Omega_m = 0.30, w = -1.0 (medians)",
+}
+
+_POINT = ("image_plane", "source_plane")
+
+
+def _kind(name):
+    return "pixelated" if name.startswith("pixelated") else "point"
+
+
+def report(run, n_draws=200, z_s=10.0, out=print):
+    """Write the report of a run directory; returns the path of ``summary.md``.
+
+    Parameters
+    ----------
+    run : str or RunDir
+    n_draws : int
+        Posterior draws for the mass-profile bands (the paper: 2000).
+    z_s : float
+        Source redshift of the magnification analysis (the paper: 10).
+    out : callable
+        Where progress lines go.
+    """
+    t0 = time.perf_counter()
+    run = run if isinstance(run, RunDir) else RunDir(run)
+    fits = run.fits()
+    if not fits:
+        raise ValueError(f"{run.path!r} has no finished fit in {run.path}/fits/; run "
+                         f"'curling fit {run.path}' first")
+    rep = os.path.join(run.path, "report")
+    os.makedirs(rep, exist_ok=True)
+    cluster = run.cluster()
+    truth = cluster.truth["params"]
+    grid = Grid(72.0, 0.18)
+    mu_fid = analysis.magnification_map(cluster.mass, None, grid, z_s)
+    curves = critical_curves(cluster.mass, z_s, grid=Grid(80.0, 0.25))
+    radii = np.linspace(2.0, 60.0, 30)
+    lines = [f"# curling report: {cluster.spec.label}, seed {cluster.seed}", "",
+             f"Run directory `{run.path}`; magnification analysis at z_s = {z_s:g} on the 72\" "
+             f"field at 0.18\"; mass profiles from {n_draws} posterior draws.", ""]
+    numbers = {}
+    results = {}
+    for name, d in fits.items():
+        out(f"  report: {name}")
+        res = Results.load(os.path.join(d, "results.h5"))
+        with open(os.path.join(d, "fit.json")) as fh:
+            meta = json.load(fh)
+        lk = meta["likelihood"]
+        model, _ = build_model(run, lk)
+        results[name] = res
+        tag = name.replace("+", "_")
+        converged = _converged(res)
+        # magnification bias: min-chi2 and medians
+        mu_best = analysis.magnification_map(model, res.best_theta, grid, z_s)
+        mu_med = analysis.magnification_map(model, res.median_theta, grid, z_s)
+        bias_best = analysis.magnification_bias(mu_best, mu_fid)
+        bias_med = analysis.magnification_bias(mu_med, mu_fid)
+        rel = analysis.relative_error_map(mu_best, mu_fid)
+        figures.plot_relative_error(rel, grid, curves, os.path.join(rep, f"{tag}_relerr.png"))
+        area = analysis.area_vs_delta_mu(mu_best, mu_fid, grid)
+        cmed = analysis.conditional_median(mu_best, mu_fid)
+        figures.plot_area_vs_delta_mu({name: area}, os.path.join(rep, f"{tag}_area.png"))
+        figures.plot_conditional_median({name: cmed}, os.path.join(rep, f"{tag}_condmed.png"))
+        prof = analysis.mass_profile(model, res, radii, n_draws=n_draws, seed=0,
+                                     truth=cluster.mass)
+        figures.plot_mass_profile(prof, os.path.join(rep, f"{tag}_mass_profile.png"))
+        pdf = analysis.cosmology_pdf(res)
+        cs = analysis.pdf_summary(pdf)
+        figures.plot_cosmology({name: pdf}, None, os.path.join(rep, f"{tag}_cosmology.png"))
+        resid = analysis.image_residuals(model, res.best_theta, cluster.images)
+        resid.write(os.path.join(rep, f"{tag}_residuals.ecsv"), format="ascii.ecsv",
+                    overwrite=True)
+        rms = float(resid.meta["rms"])
+        numbers[name] = dict(bias_best=bias_best, bias_median=bias_med, rms=rms,
+                             converged=converged, seconds=meta.get("seconds"), cosmology=cs,
+                             kind=_kind(name))
+        lines += [f"## {name}", "",
+                  f"- sampler settings: {meta['options']}, start: {meta['start']}, "
+                  f"time: {meta.get('seconds', float('nan')):.1f} s",
+                  f"- convergence: {'converged' if converged else '**unconverged** (chain shorter than 50 autocorrelation times: a short setting; numbers are indicative only)'}",
+                  f"- image-plane rms of the minimum-chi2 model: {rms:.4f}\"",
+                  f"- magnification bias at mu = 10: {bias_best[10.0]:.4g} (min chi2), "
+                  f"{bias_med[10.0]:.4g} (medians); at mu = 1000: {bias_best[1000.0]:.4g} "
+                  f"(min chi2), {bias_med[1000.0]:.4g} (medians)",
+                  f"- (Omega_m, w): {_fmt_cosmo(cs)}", "",
+                  "| parameter | truth | median | 16% | 84% | min chi2 |",
+                  "| --- | --- | --- | --- | --- | --- |"]
+        q = res.quantiles([0.16, 0.5, 0.84])
+        for j, p in enumerate(res.param_names):
+            lines.append(f"| {p} | {truth.get(p, float('nan')):.4g} | {q[1, j]:.4g} | "
+                         f"{q[0, j]:.4g} | {q[2, j]:.4g} | {res.best_theta[j]:.4g} |")
+        lines.append("")
+    # point vs pixelated
+    pts = [n for n in results if _kind(n) == "point"]
+    pix = [n for n in results if _kind(n) == "pixelated"]
+    if pts and pix:
+        figures.corner_compare(results[pts[0]], results[pix[0]], labels=(pts[0], pix[0]),
+                               truths=truth, path=os.path.join(rep, "corner_point_vs_pixelated.png"))
+    lines += ["## Against the paper", "",
+              "| quantity | paper, point | paper, pixelated | " +
+              " | ".join(f"curling, {n}" for n in numbers) + " |",
+              "| --- | --- | --- | " + " | ".join("---" for _ in numbers) + " |"]
+    for key, mu in (("bias_mu10", 10.0), ("bias_mu1000", 1000.0)):
+        row = f"| bias at mu = {mu:g} (min chi2) | {PAPER_NUMBERS[key]['point']} | " \
+              f"{PAPER_NUMBERS[key]['pixelated']} | "
+        row += " | ".join(f"{v['bias_best'][mu]:.4g}" for v in numbers.values()) + " |"
+        lines.append(row)
+    lines += ["", "The paper's numbers come from one realisation each; compare the pattern "
+              "(pixelated below point), not the digits. Unconverged chains give indicative "
+              "numbers only.", ""]
+    path = os.path.join(rep, "summary.md")
+    tmp = path + ".tmp"
+    with open(tmp, "w") as fh:
+        fh.write("\n".join(lines) + "\n")
+    os.replace(tmp, path)
+    with open(os.path.join(rep, "numbers.json.tmp"), "w") as fh:
+        json.dump(numbers, fh, indent=1, default=_jsonable)
+    os.replace(os.path.join(rep, "numbers.json.tmp"), os.path.join(rep, "numbers.json"))
+    out(f"  report written in {time.perf_counter() - t0:.1f} s: {path}")
+    return path
+
+
+def _converged(res):
+    """emcee: at least 50 autocorrelation times after burn-in; nested sampling: True."""
+    n_tau = res.diagnostics.get("n_tau")
+    if n_tau is None:
+        return True  # nested sampling: no autocorrelation criterion
+    return bool(np.isfinite(n_tau) and n_tau >= 50)
+
+
+def _fmt_cosmo(cs):
+    parts = []
+    for key, label in (("cosmology.omega_m", "Omega_m"), ("cosmology.w", "w")):
+        d = cs.get(key)
+        if d:
+            parts.append(f"{label} = {d['median']:.3f} (+{d['p84'] - d['median']:.3f} "
+                         f"-{d['median'] - d['p16']:.3f})")
+    return ", ".join(parts)
+
+
+def _jsonable(v):
+    if isinstance(v, (np.integer, np.floating, np.bool_)):
+        return v.item()
+    if isinstance(v, np.ndarray):
+        return v.tolist()
+    return str(v)
