@@ -103,6 +103,20 @@ def report(run, n_draws=200, z_s=10.0, out=print):
         resid.write(os.path.join(rep, f"{tag}_residuals.ecsv"), format="ascii.ecsv",
                     overwrite=True)
         rms = float(resid.meta["rms"])
+        # modellers' products: HFF-style maps of the best fit, posterior uncertainty maps,
+        # magnifications with errors at the observed images
+        analysis.hff_products(model, res.best_theta, grid, os.path.join(rep, f"{tag}_hff"),
+                              cluster.spec.ra, cluster.spec.dec)
+        um = analysis.uncertainty_maps(model, res, grid, z_s, n_draws=min(n_draws, 100))
+        from .io import write_fits_map
+        write_fits_map(os.path.join(rep, f"{tag}_uncertainty_zs{z_s:g}.fits"),
+                       {k: um[k] for k in ("kappa_median", "kappa_p16", "kappa_p84",
+                                           "mu_median", "mu_p16", "mu_p84")},
+                       grid, cluster.spec.ra, cluster.spec.dec, z_lens=cluster.spec.z_lens,
+                       z_s=z_s, overwrite=True)
+        mu_tab = _mu_at_images(model, res, cluster.images)
+        mu_tab.write(os.path.join(rep, f"{tag}_mu_at_images.ecsv"), format="ascii.ecsv",
+                     overwrite=True)
         numbers[name] = dict(bias_best=bias_best, bias_median=bias_med, rms=rms,
                              converged=converged, seconds=meta.get("seconds"), cosmology=cs,
                              kind=_kind(name))
@@ -114,7 +128,11 @@ def report(run, n_draws=200, z_s=10.0, out=print):
                   f"- magnification bias at mu = 10: {bias_best[10.0]:.4g} (min chi2), "
                   f"{bias_med[10.0]:.4g} (medians); at mu = 1000: {bias_best[1000.0]:.4g} "
                   f"(min chi2), {bias_med[1000.0]:.4g} (medians)",
-                  f"- (Omega_m, w): {_fmt_cosmo(cs)}", "",
+                  f"- (Omega_m, w): {_fmt_cosmo(cs)}",
+                  f"- files: `{tag}_residuals.ecsv` (per-image residuals), "
+                  f"`{tag}_mu_at_images.ecsv` (|mu| with errors at the images), "
+                  f"`{tag}_uncertainty_zs{z_s:g}.fits` (median and 16/84 % maps of kappa and mu), "
+                  f"`{tag}_hff_*.fits` (best fit, D_ls/D_s = 1)", "",
                   "| parameter | truth | median | 16% | 84% | min chi2 |",
                   "| --- | --- | --- | --- | --- | --- |"]
         q = res.quantiles([0.16, 0.5, 0.84])
@@ -150,6 +168,18 @@ def report(run, n_draws=200, z_s=10.0, out=print):
     os.replace(os.path.join(rep, "numbers.json.tmp"), os.path.join(rep, "numbers.json"))
     out(f"  report written in {time.perf_counter() - t0:.1f} s: {path}")
     return path
+
+
+def _mu_at_images(model, res, images, n_draws=200):
+    """|mu| (median, 16/84 %) of the posterior at every observed image, with its family's z."""
+    from astropy.table import Table
+    rows = []
+    for f in images:
+        m = analysis.magnification_at(model, res, f.x, f.y, f.z, n_draws=n_draws)
+        for i, x, y, a, b, c in zip(f.ids, f.x, f.y, m["median"], m["p16"], m["p84"]):
+            rows.append((i, f.name, f.z, x, y, a, b, c))
+    return Table(rows=rows, names=("id", "family", "z", "x", "y", "mu_median", "mu_p16",
+                                   "mu_p84"))
 
 
 def _converged(res):
