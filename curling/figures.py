@@ -285,6 +285,10 @@ def plot_mass_profile(profile, path="mass_profile.png", kpc=False, dpi=150):
     if pos.size and np.all(np.asarray(first["median"])[first[xkey] > 0] > 0):
         ax.set_xscale("log")
         ax.set_yscale("log")
+        from matplotlib.ticker import NullFormatter
+        for a in (ax, axr):
+            if a is not None:
+                a.xaxis.set_minor_formatter(NullFormatter())
     ax.set_ylabel(r"$M(<R)$ [$M_\odot$]")
     (axr or ax).set_xlabel("R [kpc]" if kpc else "R [arcsec]")
     ax.legend(fontsize="small", frameon=False)

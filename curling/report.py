@@ -97,7 +97,7 @@ def report(run, n_draws=200, z_s=10.0, out=print):
                                      truth=cluster.mass)
         figures.plot_mass_profile(prof, os.path.join(rep, f"{tag}_mass_profile.png"))
         pdf = analysis.cosmology_pdf(res)
-        cs = analysis.pdf_summary(pdf)
+        cs = _cosmo_quantiles(res)
         figures.plot_cosmology({name: pdf}, None, os.path.join(rep, f"{tag}_cosmology.png"))
         resid = analysis.image_residuals(model, res.best_theta, cluster.images)
         resid.write(os.path.join(rep, f"{tag}_residuals.ecsv"), format="ascii.ecsv",
@@ -144,8 +144,14 @@ def report(run, n_draws=200, z_s=10.0, out=print):
     pts = [n for n in results if _kind(n) == "point"]
     pix = [n for n in results if _kind(n) == "pixelated"]
     if pts and pix:
-        figures.corner_compare(results[pts[0]], results[pix[0]], labels=(pts[0], pix[0]),
-                               truths=truth, path=os.path.join(rep, "corner_point_vs_pixelated.png"))
+        import logging
+        logging.disable(logging.WARNING)  # the corner package logs every empty contour level
+        try:
+            figures.corner_compare(results[pts[0]], results[pix[0]], labels=(pts[0], pix[0]),
+                                   truths=truth,
+                                   path=os.path.join(rep, "corner_point_vs_pixelated.png"))
+        finally:
+            logging.disable(logging.NOTSET)
     lines += ["## Against the paper", "",
               "| quantity | paper, point | paper, pixelated | " +
               " | ".join(f"curling, {n}" for n in numbers) + " |",
@@ -188,6 +194,17 @@ def _converged(res):
     if n_tau is None:
         return True  # nested sampling: no autocorrelation criterion
     return bool(np.isfinite(n_tau) and n_tau >= 50)
+
+
+def _cosmo_quantiles(res):
+    """Marginal median and 16/84 % of the cosmological parameters, from the samples (the
+    gridded PDF is for figures and stacking: its cells can be wider than a narrow posterior)."""
+    out = {}
+    q = res.quantiles([0.16, 0.5, 0.84])
+    for j, p in enumerate(res.param_names):
+        if p.startswith("cosmology."):
+            out[p] = {"p16": float(q[0, j]), "median": float(q[1, j]), "p84": float(q[2, j])}
+    return out
 
 
 def _fmt_cosmo(cs):
