@@ -145,3 +145,20 @@ def test_fit_and_report_commands(tmp_path, capsys):
     assert main(["fit", str(run), "--sampler", "emcee", "--nlive", "10"]) == 2
     assert "do not apply" in capsys.readouterr().err
     assert main(["report", str(tmp_path)]) == 2
+
+
+def test_fits_are_deterministic_for_a_seed(tmp_path):
+    """Two run directories from the same seed give bit-identical chains."""
+    import numpy as np
+    from curling.cli import main
+    from curling.results import Results
+    chains = []
+    for k in range(2):
+        run = tmp_path / f"run{k}"
+        assert main(["simulate", "macs1206", "--modelling-only", "--no-figure", "--out",
+                     str(run), "--seed", "3"]) == 0
+        assert main(["fit", str(run), "--likelihood", "source_plane", "--nwalkers", "20",
+                     "--nsteps", "8", "--burn", "2", "--seed", "5", "--quiet"]) == 0
+        chains.append(Results.load(run / "fits" / "source_plane-emcee" / "results.h5"))
+    assert np.array_equal(chains[0].samples, chains[1].samples)
+    assert np.array_equal(chains[0].log_prob, chains[1].log_prob)
