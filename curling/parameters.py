@@ -17,17 +17,13 @@ import numpy as np
 __all__ = ["Prior", "Uniform", "Normal", "LogUniform", "ParameterSpace", "paper_priors",
            "PAPER_COMPONENT"]
 
+from ._validate import real as _real_checked  # noqa: E402
+
 _LN_SQRT_2PI = 0.5 * math.log(2.0 * math.pi)
 
 
 def _real(owner, name, value):
-    try:
-        v = float(value)
-    except (TypeError, ValueError):
-        raise TypeError(f"{owner}: {name} must be a real number, got {value!r}") from None
-    if not math.isfinite(v):
-        raise ValueError(f"{owner}: {name} must be finite, got {v}")
-    return v
+    return _real_checked(name, value, owner)
 
 
 class Prior:

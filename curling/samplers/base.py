@@ -129,3 +129,15 @@ def atomic_write(path, write):
         except OSError:
             pass
         raise
+
+
+class MapPool:
+    """The ``pool`` handed to emcee and dynesty: a ``map`` returning a list, and the pool's
+    ``size`` (dynesty's queue size; None for emcee)."""
+
+    def __init__(self, mapper, size=None):
+        self._mapper = mapper
+        self.size = size
+
+    def map(self, f, it):
+        return list(self._mapper(f, it))

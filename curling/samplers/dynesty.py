@@ -18,7 +18,7 @@ import numpy as np
 
 from .. import parallel
 from ..results import Results
-from .base import (Sampler, atomic_write, check_model, model_fingerprint, positive_int,
+from .base import (MapPool, Sampler, atomic_write, check_model, model_fingerprint, positive_int,
                    resolve_seed)
 
 __all__ = ["DynestySampler"]
@@ -26,17 +26,6 @@ __all__ = ["DynestySampler"]
 _OWNER = "DynestySampler"
 BOUNDS = ("none", "single", "multi", "balls", "cubes")
 SAMPLES = ("auto", "unif", "rwalk", "slice", "rslice")
-
-
-class _Pool:
-    """The ``pool`` handed to dynesty: ``map`` plus ``size`` (dynesty's queue size)."""
-
-    def __init__(self, mapper, size):
-        self._mapper = mapper
-        self.size = size
-
-    def map(self, f, it):
-        return list(self._mapper(f, it))
 
 
 class DynestySampler(Sampler):
@@ -129,7 +118,7 @@ class DynestySampler(Sampler):
         queue = None
         if self.pool is not None:
             queue = self.queue_size or size or 1
-            dpool = _Pool(mapper, queue)
+            dpool = MapPool(mapper, queue)
         side = None if self.checkpoint is None else self.checkpoint + ".json"
         resuming = (self.checkpoint is not None and self.resume
                     and os.path.exists(self.checkpoint))

@@ -25,7 +25,7 @@ import numpy as np
 
 from .. import parallel
 from ..results import Results, convergence_diagnostics
-from .base import (Sampler, atomic_write, check_model, model_fingerprint, positive_int,
+from .base import (MapPool, Sampler, atomic_write, check_model, model_fingerprint, positive_int,
                    resolve_seed)
 
 __all__ = ["EmceeSampler", "read_checkpoint", "CHECKPOINT_FORMAT_VERSION"]
@@ -33,16 +33,6 @@ __all__ = ["EmceeSampler", "read_checkpoint", "CHECKPOINT_FORMAT_VERSION"]
 CHECKPOINT_FORMAT = "curling.emcee-checkpoint"
 CHECKPOINT_FORMAT_VERSION = 1
 _OWNER = "EmceeSampler"
-
-
-class _Mapper:
-    """The ``pool`` handed to emcee: a ``map`` that returns a list."""
-
-    def __init__(self, mapper):
-        self._mapper = mapper
-
-    def map(self, f, it):
-        return list(self._mapper(f, it))
 
 
 class EmceeSampler(Sampler):
@@ -180,7 +170,7 @@ class EmceeSampler(Sampler):
             _check_resume(chk, fp, chain_settings, self.checkpoint)
 
         sampler = emcee.EnsembleSampler(nwalkers, ndim, f, moves=self.moves,
-                                        pool=None if self.pool is None else _Mapper(mapper))
+                                        pool=None if self.pool is None else MapPool(mapper))
         nsteps = self.nsteps
         chain = np.empty((nsteps, nwalkers, ndim))
         lps = np.empty((nsteps, nwalkers))
