@@ -17,3 +17,4 @@ nav:
   - Running with MPI: mpi.md
   - Analyses: analysis.md
   - Lenstool files: lenstool.md
+  - Reproducing the paper: paper.md
