@@ -133,7 +133,7 @@ def find_map(model, nstart=8, method="Nelder-Mead", seed=None, x0=None, maxiter=
         ``priors.bounds``).
     nstart : int
         Number of starts: random prior draws (``prior_transform`` of uniform ``u``, redrawn
-        where ``log_prob = -inf``), plus ``x0`` when given. Default 8.
+        where ``log_prob = -inf``), plus ``x0`` when given (then 0 is allowed). Default 8.
     method : {"Nelder-Mead", "L-BFGS-B", "Powell"}
         scipy.optimize.minimize method on ``-log_prob``, with the prior's bounds (default
         Nelder-Mead, robust to the non-smooth likelihoods of image-plane models).
@@ -152,7 +152,7 @@ def find_map(model, nstart=8, method="Nelder-Mead", seed=None, x0=None, maxiter=
     from scipy import optimize
 
     names, ndim = check_model(model, need=("log_prob", "prior_transform"))
-    nstart = positive_int("nstart", nstart, _OWNER, 1)
+    nstart = positive_int("nstart", nstart, _OWNER, 0 if x0 is not None else 1)
     if method not in METHODS:
         raise ValueError(f"{_OWNER}: method must be one of {list(METHODS)}, got {method!r}")
     maxiter = positive_int("maxiter", maxiter, _OWNER, 1, allow_none=True)

@@ -107,8 +107,9 @@ def fit(run, likelihood="image_plane", sampler="emcee", options=None, start="tru
         Sampler options (default: :data:`SHORT`; :data:`PAPER` is the paper's setting).
     start : {"truth", "map", "prior"}
         emcee's walkers: a small ball around the input model (a quick check of the posterior
-        width, not of the search), around a MAP fit (scipy, from 8 prior draws), or drawn from the
-        prior (the paper's blind start; needs the long setting).
+        width, not of the search), around a MAP fit (a blind search: source-plane MAP from 8
+        prior draws, refined on the fit's likelihood), or drawn from the prior (fails for the
+        image-plane likelihood, whose log-likelihood is -inf for most prior draws).
     seed : int
     processes : int
         Worker processes (``curling.parallel.pool``); 1 runs serially.
@@ -136,8 +137,7 @@ def fit(run, likelihood="image_plane", sampler="emcee", options=None, start="tru
         if start == "truth":
             opts.setdefault("start", model.theta_from(cluster.truth["params"]))
         else:
-            from .optimize import find_map
-            opts.setdefault("start", find_map(model, nstart=8, seed=seed))
+            opts.setdefault("start", _map_start(run, model, likelihood, seed))
     if processes > 1:
         from .parallel import pool
         with pool(processes, model) as p:
@@ -155,6 +155,23 @@ def fit(run, likelihood="image_plane", sampler="emcee", options=None, start="tru
         json.dump(meta, fh, indent=1, default=_jsonable)
     os.replace(tmp, os.path.join(out, "fit.json"))
     return res, out
+
+
+def _map_start(run, model, likelihood, seed):
+    """A MAP fit to start the walkers: on the cheap source-plane likelihood from 8 prior draws
+    (finite almost everywhere), then refined on the fit's own likelihood from there (the
+    image-plane likelihood is -inf for most prior draws: they lose an image)."""
+    import math
+    from .optimize import find_map
+    pre_model, _ = build_model(run, "source_plane")
+    pre = find_map(pre_model, nstart=8, seed=seed)
+    if likelihood == "source_plane":
+        return pre
+    if not model.log_prob(pre.theta) > -math.inf:
+        raise ValueError("the source-plane MAP does not reproduce the observed image "
+                         "configuration under the fit's likelihood; use start='truth' or give "
+                         "start positions")
+    return find_map(model, nstart=0, x0=pre.theta, seed=seed)
 
 
 def _jsonable(v):
