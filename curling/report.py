@@ -123,7 +123,7 @@ def report(run, n_draws=200, z_s=10.0, out=print):
         lines += [f"## {name}", "",
                   f"- sampler settings: {meta['options']}, start: {meta['start']}, "
                   f"time: {meta.get('seconds', float('nan')):.1f} s",
-                  f"- convergence: {'converged' if converged else '**unconverged** (chain shorter than 50 autocorrelation times: a short setting; numbers are indicative only)'}",
+                  f"- convergence: {_convergence_text(res, converged)}",
                   f"- image-plane rms of the minimum-chi2 model: {rms:.4f}\"",
                   f"- magnification bias at mu = 10: {bias_best[10.0]:.4g} (min chi2), "
                   f"{bias_med[10.0]:.4g} (medians); at mu = 1000: {bias_best[1000.0]:.4g} "
@@ -186,6 +186,16 @@ def _mu_at_images(model, res, images, n_draws=200):
             rows.append((i, f.name, f.z, x, y, a, b, c))
     return Table(rows=rows, names=("id", "family", "z", "x", "y", "mu_median", "mu_p16",
                                    "mu_p84"))
+
+
+def _convergence_text(res, converged):
+    n_tau = res.diagnostics.get("n_tau")
+    if n_tau is None:
+        return "nested sampling (no autocorrelation criterion)"
+    if converged:
+        return f"converged ({n_tau:.0f} autocorrelation times after burn-in)"
+    return (f"**unconverged**: the chain after burn-in is {n_tau:.1f} autocorrelation times, "
+            "fewer than 50; run longer (the numbers are indicative only)")
 
 
 def _converged(res):
