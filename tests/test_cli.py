@@ -162,3 +162,17 @@ def test_fits_are_deterministic_for_a_seed(tmp_path):
         chains.append(Results.load(run / "fits" / "source_plane-emcee" / "results.h5"))
     assert np.array_equal(chains[0].samples, chains[1].samples)
     assert np.array_equal(chains[0].log_prob, chains[1].log_prob)
+
+
+def test_blind_map_start(tmp_path):
+    """--start map finds a finite image-plane start without knowing the truth."""
+    import numpy as np
+    from curling.cli import main
+    from curling.runs import RunDir, _map_start, build_model
+    run = tmp_path / "run"
+    assert main(["simulate", "a2744", "--modelling-only", "--no-figure", "--out", str(run)]) == 0
+    model, cluster = build_model(run, "image_plane")
+    fit = _map_start(RunDir(run), model, "image_plane", seed=1)
+    assert np.isfinite(model.log_prob(fit.theta))
+    # the blind MAP is at least as good as the input model on these noisy data
+    assert model.log_prob(fit.theta) >= model.log_prob(model.theta_from(cluster.truth["params"])) - 5
