@@ -199,11 +199,16 @@ def _maps_run(args):
     else:
         extra = f"; {n_cut} curve(s) cut by the grid border ignored" if n_cut else ""
         print(f"  Einstein radius: {theta_e:.3f} arcsec ({where}{extra})")
-    print("  files written:")
-    for p in written:
-        print(f"    {p}")
-    print(f"  done in {dt:.2f} s")
+    _print_files(written, dt)
     return 0
+
+
+def _print_files(files, seconds):
+    """The closing summary of a command that writes files."""
+    print("  files written:")
+    for f in files:
+        print(f"    {f}")
+    print(f"  done in {seconds:.2f} s")
 
 
 # ------------------------------------------------------------------------------------------
@@ -262,10 +267,7 @@ def _simulate_run(args):
               f"{time.perf_counter() - t1:.1f} s")
     for f in c.images:
         print(f"  family {f.name}: z = {f.z:g}, {len(f)} observed images")
-    print("  files written:")
-    for f in files:
-        print(f"    {f}")
-    print(f"  done in {time.perf_counter() - t0:.2f} s")
+    _print_files(files, time.perf_counter() - t0)
     return 0
 
 
