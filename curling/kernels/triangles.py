@@ -60,6 +60,20 @@ def build_index(bx0, bx1, by0, by1, h0):
 
 
 @jit
+def _cell(keys, px, py, lev, cs):
+    """The index range [lo, hi) of the entries of the cell holding (px, py) at a level (empty
+    when the point lies beyond the keys' coordinate range)."""
+    if not (_fits(px, cs) and _fits(py, cs)):
+        return 0, 0
+    key = _key(lev, int(math.floor(px / cs)), int(math.floor(py / cs)))
+    lo = np.searchsorted(keys, key)
+    hi = lo
+    while hi < keys.size and keys[hi] == key:
+        hi += 1
+    return lo, hi
+
+
+@jit
 def _inside(px, py, ax, ay, bx, by, cx, cy, tol):
     """Barycentric coordinates of p in triangle abc, and whether all are >= -tol."""
     det = (by - cy) * (ax - cx) + (cx - bx) * (ay - cy)
@@ -97,15 +111,9 @@ def search_triangles(bx, by, sx, sy, ix, iy, keys, ids, nlev, h0, tol):
         py = by[s]
         cs = h0
         for lev in range(nlev):
-            if not (_fits(px, cs) and _fits(py, cs)):
-                cs *= 2.0
-                continue
-            key = _key(lev, int(math.floor(px / cs)), int(math.floor(py / cs)))
-            lo = np.searchsorted(keys, key)
-            m = lo
-            while m < keys.size and keys[m] == key:
+            lo, hi = _cell(keys, px, py, lev, cs)
+            for m in range(lo, hi):
                 k = ids[m]
-                m += 1
                 ok, l1, l2, l3 = _inside(px, py, sx[k, 0], sy[k, 0], sx[k, 1], sy[k, 1],
                                          sx[k, 2], sy[k, 2], tol)
                 if not ok:
@@ -141,14 +149,9 @@ def search_boxes(bx, by, x0, x1, y0, y1, keys, ids, nlev, h0):
         py = by[s]
         cs = h0
         for lev in range(nlev):
-            if not (_fits(px, cs) and _fits(py, cs)):
-                cs *= 2.0
-                continue
-            key = _key(lev, int(math.floor(px / cs)), int(math.floor(py / cs)))
-            m = np.searchsorted(keys, key)
-            while m < keys.size and keys[m] == key:
+            lo, hi = _cell(keys, px, py, lev, cs)
+            for m in range(lo, hi):
                 k = ids[m]
-                m += 1
                 if x0[k] <= px <= x1[k] and y0[k] <= py <= y1[k]:
                     if n == src.size:
                         src = _grow(src, n)
