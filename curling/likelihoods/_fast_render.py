@@ -2,19 +2,26 @@
 
 :class:`FastRender` holds what a :class:`~curling.likelihoods.pixelated.Pixelated` caches once
 (the fixed components at the pixel centres and sub-pixels, the per-pixel spreads of the fixed
-deflection over the sub-pixels, the node grid and the blocks of the free deflection, the
-profile tables) and produces, per call, the model image with an a-priori bound per pixel of its
-difference to the full ``s x s`` sampling:
+deflection over the sub-pixels, the node grid, the blocks on which the free deflection is bounded,
+the tiles that are classified, the profile tables) and produces, per call, the model image with an
+a-priori bound per pixel of its difference to the full ``s x s`` sampling:
 
-1. the free dPIE deflection exactly at a node grid every ``interp_step`` pixels, interpolated
-   (bicubic) to the pixel centres; its error is bounded on blocks of ``block`` x ``block``
-   pixels from proven bounds of the fourth derivatives of the deflection
-   (:mod:`curling.kernels.dpie_bounds`; bicubic Lagrange remainder), the same boxes giving the
-   free deflection's Lipschitz constant and second derivatives;
-2. one pass over the pixels (:func:`curling.kernels.pixels.fast_pixels`): a pixel whose light
-   provably differs from its centre sample by at most ``tau sigma_pix`` takes the centre value;
-3. the others are sampled ``s x s``, with the interpolated free deflection where the bound of
-   that sampling is within ``tau sigma_pix``, with the exact one elsewhere.
+1. proven bounds of the free dPIEs' derivatives on blocks of ``block x block`` pixels
+   (:mod:`curling.kernels.dpie_bounds`): the Lipschitz constant and second derivatives of the
+   free deflection, and its bicubic interpolation error from the fourth derivatives;
+2. one exact ray per tile of ``tile x tile`` pixels and the tile's state
+   (:func:`curling.kernels.fast_render.classify_blocks`): empty (no light above ``tau
+   sigma_pix`` can reach it: its pixels are 0), passed (every pixel may take its centre sample)
+   or bounded pixel by pixel;
+3. the free deflection exactly at the nodes (every ``interp_step`` pixels) that the non-empty
+   tiles read, interpolated (bicubic) to their pixel centres; one pass over those pixels
+   (:func:`curling.kernels.fast_render.render_blocks`): the centre sample where it is provably
+   within ``tau sigma_pix`` of the ``s x s`` mean, else the ``s x s`` sampling with the
+   interpolated free deflection where that is within ``tau sigma_pix``, else (step 4) with the
+   exact one;
+4. the remaining pixels sampled ``s x s`` with the exact free deflection.
+
+Empty tiles cost one ray and a table look-up per source, so the cost follows the lensed light.
 """
 from __future__ import annotations
 
@@ -24,8 +31,7 @@ import numpy as np
 
 from ..data.pixels import pixel_centers
 from ..kernels import dpie_bounds as _db
-from ..kernels import interp as _ki
-from ..kernels.pixels import fast_blocks, fast_pixels
+from ..kernels.fast_render import EMPTY, PASSED, PER_PIXEL, classify_blocks, mark_nodes, render_blocks
 from ..mass.profiles import add_deflection, add_hessian
 
 __all__ = ["FastRender", "curvature_table"]
@@ -168,33 +174,70 @@ class FastRender:
             tol = np.full(noise.size, tau * float(noise[lk._used].min())
                           / float(np.abs(img.psf).sum()))
         self.tol = np.ascontiguousarray(tol)
-        # block reference pixels (the middle one) and the block maxima of the pixel quantities
-        bi_ = np.minimum(i0 + B // 2, ny - 1)
-        bj_ = np.minimum(j0 + B // 2, nx - 1)
-        RI, RJ = np.meshgrid(bi_, bj_, indexing="ij")
-        self.bpix = np.ascontiguousarray((RI * nx + RJ).ravel())
-        self.bx = np.ascontiguousarray(c.x[self.bpix])
-        self.by = np.ascontiguousarray(c.y[self.bpix])
-        blk_sub = np.repeat(self.blkid, nsub)
-        ref = self.bpix[blk_sub]
+        self.hsup = curvature_table(lk.pack, lk._tables[0], lk._tables[1].shape[1] - 1)
+        self._make_tiles(lk, c, cache, xc, yc, nnx, nny)
+        self._zero_nodes = np.zeros((nny, nnx))
+        self._zero_pix = np.zeros(nx * ny)
+        self.last_n_empty_tiles = self.last_n_pass_tiles = self.last_n_tiles = None
+
+    def _make_tiles(self, lk, c, cache, xc, yc, nnx, nny):
+        """The tiles of ``T x T`` pixels (T divides the block side) that the render classifies:
+        their reference pixels (the middle one), the tile maxima of the pixel quantities, the
+        block of each tile and the node rectangle that each tile's stencils read."""
+        ny, nx = self.shape
+        ps, h, nsub = self.ps, self.h, self.s * self.s
+        B = self.block
+        T = math.gcd(int(lk.tile), B)
+        self.tile = T
+        self.ntx = (nx + T - 1) // T
+        nty = (ny + T - 1) // T
+        j0 = np.arange(self.ntx) * T
+        j1 = np.minimum(j0 + T, nx) - 1
+        i0 = np.arange(nty) * T
+        i1 = np.minimum(i0 + T, ny) - 1
+        TI, TJ = np.meshgrid(np.arange(ny) // T, np.arange(nx) // T, indexing="ij")
+        #: tile of each pixel
+        self.tileid = np.ascontiguousarray((TI * self.ntx + TJ).ravel())
+        self._tile_order = np.argsort(self.tileid, kind="stable")
+        self._tile_start = np.searchsorted(self.tileid[self._tile_order],
+                                           np.arange(self.ntx * ((ny + T - 1) // T) + 1))
+        nt = self.ntx * nty
+        self.ntiles = nt
+        BI, BJ = np.meshgrid(i0 // B, j0 // B, indexing="ij")
+        #: block of each tile
+        self.tile_blk = np.ascontiguousarray((BI * self.nbx + BJ).ravel())
+        RI, RJ = np.meshgrid(np.minimum(i0 + T // 2, ny - 1), np.minimum(j0 + T // 2, nx - 1),
+                             indexing="ij")
+        self.tpix = np.ascontiguousarray((RI * nx + RJ).ravel())
+        self.tx = np.ascontiguousarray(c.x[self.tpix])
+        self.ty = np.ascontiguousarray(c.y[self.tpix])
+        t_sub = np.repeat(self.tileid, nsub)
+        ref = self.tpix[t_sub]
         rad = np.hypot(cache.x - c.x[ref], cache.y - c.y[ref])
         spr = np.hypot(cache.ax0 - c.ax0[ref], cache.ay0 - c.ay0[ref])
-        nbk = self.nblocks
 
-        def bmax(v, at):
-            out = np.zeros(nbk)
+        def tmax(v, at):
+            out = np.zeros(nt)
             np.maximum.at(out, at, v)
             return np.ascontiguousarray(out)
 
-        self.brad = bmax(rad, blk_sub)
-        self.bspread = bmax(spr, blk_sub)
-        self.bmfix = bmax(self.mfix, self.blkid)
-        self.bc2 = bmax(self.c2, self.blkid)
-        bt = np.full(nbk, np.inf)
-        np.minimum.at(bt, self.blkid, self.tol)
-        self.btol = np.ascontiguousarray(bt)
-        self.last_n_pass_blocks = None
-        self.hsup = curvature_table(lk.pack, lk._tables[0], lk._tables[1].shape[1] - 1)
+        self.trad = tmax(rad, t_sub)
+        self.tspread = tmax(spr, t_sub)
+        self.tmfix = tmax(self.mfix, self.tileid)
+        self.tc2 = tmax(self.c2, self.tileid)
+        tt = np.full(nt, np.inf)
+        np.minimum.at(tt, self.tileid, self.tol)
+        self.ttol = np.ascontiguousarray(tt)
+        pad_s = 0.5 * ps
+        cj0 = np.floor((xc[j0] - pad_s - self.gx0) / h).astype(np.int64) - 2
+        cj1 = np.floor((xc[j1] + pad_s - self.gx0) / h).astype(np.int64) + 3
+        ci0 = np.floor((yc[i0] - pad_s - self.gy0) / h).astype(np.int64) - 2
+        ci1 = np.floor((yc[i1] + pad_s - self.gy0) / h).astype(np.int64) + 3
+        CJ0, CI0 = np.meshgrid(np.clip(cj0, 0, nnx - 1), np.clip(ci0, 0, nny - 1))
+        CJ1, CI1 = np.meshgrid(np.clip(cj1, 0, nnx - 1), np.clip(ci1, 0, nny - 1))
+        #: first and last node column and row that each tile reads
+        self.node_rect = np.ascontiguousarray(
+            np.stack([CJ0.ravel(), CJ1.ravel(), CI0.ravel(), CI1.ravel()], axis=1))
 
     # -- per call --------------------------------------------------------------------------
     def _block_bounds(self, rows):
@@ -224,55 +267,10 @@ class FastRender:
         if rows is None:
             rows = (np.zeros(0),) * 8
         c = self.centres
-        axc = c.ax0.copy()
-        ayc = c.ay0.copy()
         nb = self.nblocks
         NX, NY, shape = self.nodes
-        hxx, hxy, hyy = (np.zeros(shape) for _ in range(3))
-        gx = gy = None
-        self.exact_blocks = None
-        if rows[0].size:
-            m1, m2, d4 = self._block_bounds(rows)
-            hn = [np.zeros(NX.size) for _ in range(3)]
-            add_hessian(packs, NX, NY, *hn)
-            hxx, hxy, hyy = (a.reshape(shape) for a in hn)
-            if lk.interpolate:
-                gx = np.zeros(NX.size)
-                gy = np.zeros(NX.size)
-                add_deflection(packs, NX, NY, gx, gy)
-                h4 = 3.0 / 128.0 * self.h ** 4
-                ex = h4 * (d4[:, 0] + 1.25 * d4[:, 1])
-                ey = h4 * (d4[:, 2] + 1.25 * d4[:, 3])
-                # + the rounding of the node values (a few ulps, times the weights' sum <= 25/16)
-                rnd = 1e-14 * float(max(np.abs(gx).max(), np.abs(gy).max()))
-                err = np.sqrt(ex * ex + ey * ey) * (1.0 + 1e-9) + rnd
-                gx = gx.reshape(shape)
-                gy = gy.reshape(shape)
-                ny, nx = self.shape
-                _ki.bicubic_grid_add(gx, gy, self.gx0, self.gy0, self.h, self.xc0, self.yc0,
-                                     self.ps, nx, ny, axc, ayc)
-                # blocks whose proven error is too large: the exact free deflection at their centres
-                bad = err > lk.interp_max_error
-                if bad.any():
-                    pix = np.flatnonzero(bad[self.blkid])
-                    px, py = c.x[pix], c.y[pix]
-                    fx, fy = c.ax0[pix].copy(), c.ay0[pix].copy()
-                    add_deflection(packs, px, py, fx, fy)
-                    axc[pix] = fx
-                    ayc[pix] = fy
-                    err = np.where(bad, 0.0, err)
-                    self.exact_blocks = bad
-            else:
-                err = np.zeros(nb)
-                add_deflection(packs, c.x, c.y, axc, ayc)
-        else:
-            m1 = m2 = err = np.zeros(nb)
-        self.last_interp_error = float(err.max()) if nb else 0.0
         ny, nx = self.shape
         npix = nx * ny
-        out = np.empty(npix)
-        bound = np.empty(npix)
-        busy = np.empty(npix, dtype=np.uint8)
         p = lk.pack
         rmax, table, gsup, rtrunc = lk._tables
         hsup, jump = self.hsup, lk._jump
@@ -282,46 +280,120 @@ class FastRender:
             p = lk._subpacks[k]
             rmax, table, gsup, rtrunc = rmax[sl], table[sl], gsup[sl], rtrunc[sl]
             hsup, jump, dls = hsup[sl], jump[sl], np.ascontiguousarray(dls[sl])
-        bpass = np.empty(nb, dtype=np.uint8)
-        bbound = np.empty(nb)
-        fast_blocks(self.bpix, self.bx, self.by, self.brad, self.bspread, self.bmfix, self.bc2,
-                    self.btol, m1, m2, err, self.h, self.q2, self.q4, axc, ayc, dls, p.x0, p.y0,
-                    p.cos_p, p.sin_p, p.inv_q, float(p.core), rmax, table, gsup, hsup,
-                    rtrunc, self.ps * self.ps, bpass, bbound)
-        self.last_n_pass_blocks = int(bpass.sum())
-        fast_pixels(nx, ny, self.xc0, self.yc0, self.ps, axc, ayc, self.spread, self.mfix,
-                    self.sxx, self.sxy, self.syy, self.c2, self.dmax, self.q2, self.q4,
-                    self.block, self.nbx, m2, err, bpass, bbound, self.gx0, self.gy0, self.h, hxx, hxy, hyy,
-                    dls, *p.kernel_args(), float(p.core), rmax, table, gsup, hsup, rtrunc,
-                    jump, self.tol, self.ps * self.ps, out, busy, bound)
-        idx = np.flatnonzero(busy)
-        n_exact = 0
+        free = rows[0].size > 0
+        nt = self.ntiles
+        tb = self.tile_blk
+        axr = c.ax0[self.tpix].copy()
+        ayr = c.ay0[self.tpix].copy()
+        bad = np.zeros(nb, dtype=bool)
+        if free:
+            m1, m2, d4 = self._block_bounds(rows)
+            add_deflection(packs, self.tx, self.ty, axr, ayr)
+            if lk.interpolate:
+                h4 = 3.0 / 128.0 * self.h ** 4
+                ex = h4 * (d4[:, 0] + 1.25 * d4[:, 1])
+                ey = h4 * (d4[:, 2] + 1.25 * d4[:, 3])
+                # + the rounding of the node values (a few ulps, times the weights' sum <= 25/16)
+                rnd = 1e-14 * float(np.abs(axr - c.ax0[self.tpix]).max()
+                                    + np.abs(ayr - c.ay0[self.tpix]).max() + 1.0)
+                err = np.sqrt(ex * ex + ey * ey) * (1.0 + 1e-9) + rnd
+                # blocks whose proven error is too large: the exact free deflection at their centres
+                bad = err > lk.interp_max_error
+                err = np.where(bad, 0.0, err)
+            else:
+                bad[:] = True
+                err = np.zeros(nb)
+            m1, m2, err = (np.ascontiguousarray(v[tb]) for v in (m1, m2, err))
+        else:
+            m1 = m2 = err = np.zeros(nt)
+        tbad = bad[tb]
+        state = np.empty(nt, dtype=np.uint8)
+        tbound = np.empty(nt)
+        classify_blocks(self.tx, self.ty, axr, ayr, self.trad, self.tspread, self.tmfix, self.tc2,
+                        self.ttol, m1, m2, err, self.h, self.q2, self.q4, dls, p.x0, p.y0, p.cos_p,
+                        p.sin_p, p.inv_q, float(p.core), rmax, table, gsup, hsup, rtrunc,
+                        self.ps * self.ps, state, tbound)
+        live = state != EMPTY
+        tlist = np.flatnonzero(live)
+        self.last_n_empty_tiles = int(nt - tlist.size)
+        self.last_n_pass_tiles = int((state == PASSED).sum())
+        self.last_interp_error = float(err[live].max()) if tlist.size else 0.0
+        out = np.zeros(npix)
+        bound = np.ascontiguousarray(tbound[self.tileid])
+        busy = np.zeros(npix, dtype=np.uint8)
+        self.exact_blocks = bad if free else None
+        gx = gy = hxx = hxy = hyy = self._zero_nodes
+        axc = ayc = self._zero_pix
+        texact = np.zeros(nt, dtype=np.uint8)
+        if tlist.size and free:
+            ilist = tlist[~tbad[tlist]]
+            if ilist.size:
+                gx, gy = self._free_nodes(packs, ilist, hessian=False)
+            plist = tlist[state[tlist] == PER_PIXEL]
+            if plist.size:
+                hxx, hxy, hyy = self._free_nodes(packs, plist, hessian=True)
+            xlist = tlist[tbad[tlist]]
+            axc = np.empty(npix)
+            ayc = np.empty(npix)
+            if xlist.size:
+                pix = self.tile_pixels(xlist)
+                fx, fy = c.ax0[pix].copy(), c.ay0[pix].copy()
+                add_deflection(packs, c.x[pix], c.y[pix], fx, fy)
+                axc[pix] = fx
+                ayc[pix] = fy
+                texact[xlist] = 1
+        elif tlist.size:
+            # no free deflection: the centres are the fixed part, exactly
+            axc, ayc = c.ax0.copy(), c.ay0.copy()
+            texact[:] = 1
+        cc = lk._cache
+        if tlist.size:
+            render_blocks(state, tbound, texact, nx, ny, self.tile, self.ntx, self.xc0,
+                          self.yc0, self.ps, c.ax0, c.ay0, axc, ayc, gx, gy, self.gx0, self.gy0,
+                          self.h, hxx, hxy, hyy, self.spread, self.mfix, self.sxx, self.sxy,
+                          self.syy, self.c2, self.dmax, self.q2, self.q4, m2, err, cc.x, cc.y,
+                          cc.ax0, cc.ay0, self.s * self.s, dls, *p.kernel_args(), float(p.core),
+                          rmax, table, gsup, hsup, rtrunc, jump, self.tol, self.ps * self.ps, out,
+                          busy, bound)
+        idx = np.flatnonzero(busy == 1)
         if idx.size:
             nsub = self.s * self.s
-            cc = lk._cache
-            if gx is None:
-                ok = np.zeros(idx.size, bool)
-            else:
-                ok = bound[idx] <= self.tol[idx]
-                if self.exact_blocks is not None:
-                    ok &= ~self.exact_blocks[self.blkid[idx]]
-            for group, interp in ((idx[ok], True), (idx[~ok], False)):
-                if not group.size:
-                    continue
-                sub = (group[:, None] * nsub + self.offsets[None, :]).ravel()
-                tx = cc.x[sub]
-                ty = cc.y[sub]
-                ax = cc.ax0[sub]
-                ay = cc.ay0[sub]
-                if rows[0].size:
-                    if interp:
-                        _ki.bicubic_add(gx, gy, self.gx0, self.gy0, self.h, tx, ty, ax, ay)
-                    else:
-                        add_deflection(packs, tx, ty, ax, ay)
-                if not interp:
-                    bound[group] = 0.0
-                    n_exact = int(group.size)
-                out[group] = render_pixels(tx, ty, ax, ay, dls, p, self.s, self.ps)
-        self.last_n_busy = int(idx.size)
-        self.last_n_exact = n_exact
+            sub = (idx[:, None] * nsub + self.offsets[None, :]).ravel()
+            tx = cc.x[sub]
+            ty = cc.y[sub]
+            ax = cc.ax0[sub]
+            ay = cc.ay0[sub]
+            if free:
+                add_deflection(packs, tx, ty, ax, ay)
+            bound[idx] = 0.0
+            out[idx] = render_pixels(tx, ty, ax, ay, dls, p, self.s, self.ps)
+        self.last_n_tiles = int(tlist.size)
+        self.last_n_exact = int(idx.size)
+        self.last_n_busy = int(np.count_nonzero(busy))
         return out, bound
+
+    def tile_pixels(self, tiles):
+        """Flat indices of the pixels of the tiles ``tiles`` (1-D int array), tile by tile."""
+        tiles = np.asarray(tiles, dtype=np.int64)
+        start = self._tile_start[tiles]
+        count = self._tile_start[tiles + 1] - start
+        first = np.repeat(start - np.concatenate(([0], np.cumsum(count)[:-1])), count)
+        return self._tile_order[first + np.arange(int(count.sum()))]
+
+    def _free_nodes(self, packs, blist, hessian):
+        """The free deflection (or Hessian) at the nodes that the tiles ``blist`` read (2-D
+        arrays of the node grid; 0 at the other nodes)."""
+        NX, NY, shape = self.nodes
+        mask = np.zeros(NX.size, dtype=np.uint8)
+        mark_nodes(np.ascontiguousarray(blist, dtype=np.int64), self.node_rect, shape[1], mask)
+        at = np.flatnonzero(mask)
+        x, y = NX[at], NY[at]
+        outs = [np.zeros(NX.size) for _ in range(3 if hessian else 2)]
+        vals = [np.zeros(at.size) for _ in outs]
+        if hessian:
+            add_hessian(packs, x, y, *vals)
+        else:
+            add_deflection(packs, x, y, *vals)
+        for o, v in zip(outs, vals):
+            o[at] = v
+        return tuple(o.reshape(shape) for o in outs)

@@ -100,6 +100,9 @@ class Pixelated(Likelihood):
         centres for that call.
     block : int >= 1
         Side (pixels) of the blocks on which the free deflection's derivatives are bounded.
+    tile : int >= 1
+        Side (pixels) of the tiles that the fast render classifies (empty, passed at the pixel
+        centres, or bounded pixel by pixel); the largest common divisor with ``block`` is used.
     n_table : int
         Nodes of the radial tables of the sources (:meth:`SersicPack.radial_tables`).
     free_sources : bool or list of str
@@ -121,7 +124,7 @@ class Pixelated(Likelihood):
 
     def __init__(self, image, sources, subsample=3, core="auto", truncation=1e-8,
                  zero_point=28.0, *, method=None, tolerance=1e-3, exact=None, adaptive=None,
-                 interpolate=True, interp_step=3, interp_max_error=None, block=16, n_table=4096,
+                 interpolate=True, interp_step=3, interp_max_error=None, block=16, tile=4, n_table=4096,
                  free_sources=False, source_priors=None):
         from ..simulate import _core_radius, _pack
         if not isinstance(image, PixelImage):
@@ -171,11 +174,12 @@ class Pixelated(Likelihood):
             raise ValueError(f"pixelated: tolerance (units of the pixel noise) must be finite and "
                              f">= 0, got {tolerance!r}")
         self.tolerance = tau
-        for nm, v in (("interp_step", interp_step), ("block", block)):
+        for nm, v in (("interp_step", interp_step), ("block", block), ("tile", tile)):
             if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < 1:
                 raise ValueError(f"pixelated: {nm} must be an integer >= 1 (pixels), got {v!r}")
         self.interp_step = int(interp_step)
         self.block = int(block)
+        self.tile = int(tile)
         ps = image.pixel_scale
         self.interp_max_error = 0.01 * ps if interp_max_error is None else float(interp_max_error)
         if not self.interp_max_error >= 0:
