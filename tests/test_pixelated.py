@@ -204,11 +204,36 @@ def test_fast_within_tau_sigma_of_full(cluster):
 
 
 @pytest.mark.parametrize("options", [{"interpolate": False}, {"interp_step": 2, "block": 8},
-                                     {"interp_max_error": math.inf}])
+                                     {"interp_max_error": math.inf}, {"tile": 16},
+                                     {"tile": 2, "block": 8}])
 def test_fast_options_within_tau_sigma(cluster, options):
     m = Model.paper_setting(cluster, likelihood="pixelated")
     rng = np.random.default_rng(11)
     _fast_vs_full(cluster, list(m.space.sample(rng, 1)), 1e-3, **options)
+
+
+def test_unlit_tiles_are_empty_and_cost_nothing(cluster):
+    """A source whose light cannot reach the field: every tile is classified empty from one ray
+    each, the image is exactly 0 and the full 3 x 3 render (an independent computation) is within
+    the reported bound of it; a source at the field's centre lights some tiles, not all."""
+    img = cluster.pixel_image
+    pri = curling.paper_priors(cluster.truth)
+    far = cluster.modelling_sources[0].sersic().replace(x=300.0, y=-250.0)
+    fast = Pixelated(img, [far])
+    full = Pixelated(img, [far], method="full", core=fast.pack.core)
+    mf, mu = Model(cluster.mass, [fast], pri), Model(cluster.mass, [full], pri)
+    th = mf.theta_from(cluster.truth["params"])
+    b = fast.model_image(_state(mf, fast, th))
+    a = full.model_image(_state(mu, full, th))
+    r = fast._fast
+    assert r.last_n_empty_tiles == r.ntiles and r.last_n_tiles == 0
+    assert np.all(b == 0.0)
+    assert np.all(a <= fast.last_bound * (1 + 1e-9) + 1e-300)
+    assert np.all(fast.last_bound <= 1e-3 * img.noise * (1 + 1e-9))
+    lit = Pixelated(img, [cluster.modelling_sources[0].sersic()])
+    ml = Model(cluster.mass, [lit], pri)
+    lit.model_image(_state(ml, lit, th))
+    assert 0 < lit._fast.last_n_empty_tiles < lit._fast.ntiles
 
 
 @pytest.mark.slow
