@@ -179,6 +179,8 @@ class FastRender:
         self._zero_nodes = np.zeros((nny, nnx))
         self._zero_pix = np.zeros(nx * ny)
         self.last_n_empty_tiles = self.last_n_pass_tiles = self.last_n_tiles = None
+        #: free-deflection evaluations at nodes (deflection and Hessian) in the last call
+        self.last_n_nodes = None
 
     def _make_tiles(self, lk, c, cache, xc, yc, nnx, nny):
         """The tiles of ``T x T`` pixels (T divides the block side) that the render classifies:
@@ -281,6 +283,7 @@ class FastRender:
             rmax, table, gsup, rtrunc = rmax[sl], table[sl], gsup[sl], rtrunc[sl]
             hsup, jump, dls = hsup[sl], jump[sl], np.ascontiguousarray(dls[sl])
         free = rows[0].size > 0
+        self.last_n_nodes = 0
         nt = self.ntiles
         tb = self.tile_blk
         axr = c.ax0[self.tpix].copy()
@@ -387,6 +390,7 @@ class FastRender:
         mask = np.zeros(NX.size, dtype=np.uint8)
         mark_nodes(np.ascontiguousarray(blist, dtype=np.int64), self.node_rect, shape[1], mask)
         at = np.flatnonzero(mask)
+        self.last_n_nodes += int(at.size)
         x, y = NX[at], NY[at]
         outs = [np.zeros(NX.size) for _ in range(3 if hessian else 2)]
         vals = [np.zeros(at.size) for _ in outs]
