@@ -192,8 +192,7 @@ def test_bad_free_sources(toy):
         Pixelated(img, src, free_sources=["source1.mag"])
     with pytest.raises(TypeError, match="free_sources"):
         Pixelated(img, src, free_sources="source1.x")
-    with pytest.raises(ValueError, match="method=.full."):
-        Pixelated(img, src, free_sources=True, method="fast")
+    assert Pixelated(img, src, free_sources=True).method == "fast"
     with pytest.raises(ValueError, match="not free"):
         Pixelated(img, src, free_sources=["source1.x"], source_priors={"source1.y": Uniform(0, 1)})
     with pytest.raises(ValueError, match="source_priors given with free_sources=False"):
@@ -261,3 +260,33 @@ def test_fit_and_report_with_free_sources(run_dir):
     assert main(["report", str(run_dir), "--draws", "3"]) == 0
     summary = (run_dir / "report" / "summary.md").read_text()
     assert "fluxes solved linearly" in summary
+
+
+def test_fast_free_sources_within_tau_sigma_of_full(toy):
+    """With free sources the default (fast) render gives every pixel of the model within its
+    reported bound and within tau = 1e-3 sigma of the full s x s sampling at the same solved
+    fluxes (the full unit images are an independent computation), at prior draws of the lens
+    and the sources; the fluxes agree with the full render's own solution."""
+    from curling.likelihoods._source_light import unit_images
+    m, lk = _free_model(toy)
+    mf = Model(toy["mass"], [Pixelated(toy["image"], toy["src"], subsample=2, free_sources=True,
+                                       method="full")], toy["priors"])
+    lkf = mf.likelihoods[0]
+    assert lk.method == "fast" and lkf.method == "full"
+    rng = np.random.default_rng(3)
+    start = m.theta_from(toy["truth"])
+    noise = toy["image"].noise.ravel()
+    for _ in range(4):
+        th = start + rng.normal(0, 0.02, start.size) * np.maximum(np.abs(start), 0.5)
+        p = dict(zip(m.param_names, th))
+        st = State(p, m._dls_fixed, m.fast.packs(p), m.fast)
+        fast = lk.model_image(st).ravel()
+        bound = lk.last_bound.ravel()
+        a = lk.source_fluxes
+        T = unit_images(lkf, st, lkf._light.unit_packs(p))
+        full = a @ T
+        d = np.abs(fast - full)
+        assert np.all(d <= bound * (1 + 1e-9) + 1e-14)
+        assert np.all(bound <= 1e-3 * noise * (1 + 1e-9))
+        lkf.model_image(st)
+        np.testing.assert_allclose(lkf.source_fluxes, a, rtol=1e-4, atol=1e-9)

@@ -34,7 +34,7 @@ from ..kernels import dpie_bounds as _db
 from ..kernels.fast_render import EMPTY, PASSED, PER_PIXEL, classify_blocks, mark_nodes, render_blocks
 from ..mass.profiles import add_deflection, add_hessian
 
-__all__ = ["FastRender", "curvature_table"]
+__all__ = ["FastRender", "curvature_table", "source_tables"]
 
 #: proven-bound forms of the block boxes: direct enclosure of M1 and of the second derivatives of
 #: alpha, direct enclosure of its fourth derivatives
@@ -90,6 +90,27 @@ def curvature_table(pack, rmax, n_table):
         v = np.where(R >= rt, 0.0, v)
         out[k] = v * (1.0 + 1e-12)
     return out
+
+
+def source_tables(pack, n_table):
+    """The profile tables the fast render needs for ``pack``.
+
+    Parameters
+    ----------
+    pack : SersicPack
+    n_table : int
+        Nodes of the radial tables.
+
+    Returns
+    -------
+    tuple ``(rmax, table, gsup, rtrunc, hsup, jump)``
+        :meth:`curling.sources.SersicPack.radial_tables`, :func:`curvature_table` and the light
+        at the truncation radius (e-/s/arcsec^2; 0 when not truncated).
+    """
+    rmax, table, gsup, rtrunc = pack.radial_tables(int(n_table))
+    hsup = curvature_table(pack, rmax, int(n_table))
+    jump = np.where(np.isfinite(rtrunc), pack.truncation * pack.i_e, 0.0)
+    return tuple(np.ascontiguousarray(a) for a in (rmax, table, gsup, rtrunc, hsup, jump))
 
 
 class FastRender:
@@ -181,6 +202,7 @@ class FastRender:
         self.last_n_empty_tiles = self.last_n_pass_tiles = self.last_n_tiles = None
         #: free-deflection evaluations at nodes (deflection and Hessian) in the last call
         self.last_n_nodes = None
+        self._memo = None
 
     def _make_tiles(self, lk, c, cache, xc, yc, nnx, nny):
         """The tiles of ``T x T`` pixels (T divides the block side) that the render classifies:
@@ -261,31 +283,16 @@ class FastRender:
         m2 = np.sqrt(bx * bx + by * by)
         return m1, m2, b[:, 4:8]
 
-    def image(self, lk, packs, dls, source=None):
-        """Model image (flat, e-/s per pixel) and its bound per pixel; ``source``: only that
-        source (an index), else all of them."""
-        from ..simulate import render_pixels
-        rows = packs.get("dpie") if packs else None
-        if rows is None:
-            rows = (np.zeros(0),) * 8
+    def _lens_part(self, lk, rows, packs, free):
+        """What depends on the lens alone (kept while the free dPIE rows do not change, e.g.
+        across the sources of one call): the block bounds gathered to the tiles, the blocks whose
+        interpolation error is too large, the exact rays at the tiles' reference pixels; the node
+        values are kept in the same memo (:meth:`_free_nodes`)."""
+        key = tuple(np.asarray(r).tobytes() for r in rows)
+        if self._memo is not None and self._memo[0] == key:
+            return self._memo[1]
         c = self.centres
-        nb = self.nblocks
-        NX, NY, shape = self.nodes
-        ny, nx = self.shape
-        npix = nx * ny
-        p = lk.pack
-        rmax, table, gsup, rtrunc = lk._tables
-        hsup, jump = self.hsup, lk._jump
-        if source is not None:
-            k = int(source)
-            sl = slice(k, k + 1)
-            p = lk._subpacks[k]
-            rmax, table, gsup, rtrunc = rmax[sl], table[sl], gsup[sl], rtrunc[sl]
-            hsup, jump, dls = hsup[sl], jump[sl], np.ascontiguousarray(dls[sl])
-        free = rows[0].size > 0
-        self.last_n_nodes = 0
-        nt = self.ntiles
-        tb = self.tile_blk
+        nb, nt, tb = self.nblocks, self.ntiles, self.tile_blk
         axr = c.ax0[self.tpix].copy()
         ayr = c.ay0[self.tpix].copy()
         bad = np.zeros(nb, dtype=bool)
@@ -309,11 +316,66 @@ class FastRender:
             m1, m2, err = (np.ascontiguousarray(v[tb]) for v in (m1, m2, err))
         else:
             m1 = m2 = err = np.zeros(nt)
-        tbad = bad[tb]
+        part = (m1, m2, err, bad, axr, ayr)
+        nodes = {False: [np.zeros(self.nodes[0].size) for _ in range(2)],
+                 True: [np.zeros(self.nodes[0].size) for _ in range(3)]}
+        done = {False: np.zeros(self.nodes[0].size, dtype=bool),
+                True: np.zeros(self.nodes[0].size, dtype=bool)}
+        self._memo = (key, part, nodes, done)
+        return part
+
+    def image(self, lk, packs, dls, source=None, pack=None, tables=None, tol_scale=1.0):
+        """Model image (flat, e-/s per pixel) and its bound per pixel.
+
+        Parameters
+        ----------
+        lk : Pixelated
+        packs : mapping
+            The free lens components (``state.packs``).
+        dls : 1-D array (nsrc,)
+            D_ls/D_s of each source.
+        source : int, optional
+            Only that source (an index), else all of them.
+        pack : SersicPack, optional
+            With ``source``: render this single-source pack instead of the likelihood's own
+            (free source shapes), with its ``tables``.
+        tables : tuple, optional
+            ``(rmax, table, gsup, rtrunc, hsup, jump)`` of ``pack`` (:func:`source_tables`).
+        tol_scale : float
+            Multiplies every pixel's tolerance (e.g. ``1 / flux`` for a unit-flux render).
+        """
+        from ..simulate import render_pixels
+        rows = packs.get("dpie") if packs else None
+        if rows is None:
+            rows = (np.zeros(0),) * 8
+        c = self.centres
+        ny, nx = self.shape
+        npix = nx * ny
+        p = lk.pack
+        rmax, table, gsup, rtrunc = lk._tables
+        hsup, jump = self.hsup, lk._jump
+        if source is not None:
+            k = int(source)
+            sl = slice(k, k + 1)
+            dls = np.ascontiguousarray(dls[sl])
+            if pack is None:
+                p = lk._subpacks[k]
+                rmax, table, gsup, rtrunc = rmax[sl], table[sl], gsup[sl], rtrunc[sl]
+                hsup, jump = hsup[sl], jump[sl]
+            else:
+                p = pack
+                rmax, table, gsup, rtrunc, hsup, jump = tables
+        tol, ttol = self.tol, self.ttol
+        if tol_scale != 1.0:
+            tol, ttol = tol * tol_scale, ttol * tol_scale
+        free = rows[0].size > 0
+        nt = self.ntiles
+        m1, m2, err, bad, axr, ayr = self._lens_part(lk, rows, packs, free)
+        tbad = bad[self.tile_blk]
         state = np.empty(nt, dtype=np.uint8)
         tbound = np.empty(nt)
         classify_blocks(self.tx, self.ty, axr, ayr, self.trad, self.tspread, self.tmfix, self.tc2,
-                        self.ttol, m1, m2, err, self.h, self.q2, self.q4, dls, p.x0, p.y0, p.cos_p,
+                        ttol, m1, m2, err, self.h, self.q2, self.q4, dls, p.x0, p.y0, p.cos_p,
                         p.sin_p, p.inv_q, float(p.core), rmax, table, gsup, hsup, rtrunc,
                         self.ps * self.ps, state, tbound)
         live = state != EMPTY
@@ -321,6 +383,7 @@ class FastRender:
         self.last_n_empty_tiles = int(nt - tlist.size)
         self.last_n_pass_tiles = int((state == PASSED).sum())
         self.last_interp_error = float(err[live].max()) if tlist.size else 0.0
+        self.last_n_nodes = 0
         out = np.zeros(npix)
         bound = np.ascontiguousarray(tbound[self.tileid])
         busy = np.zeros(npix, dtype=np.uint8)
@@ -356,7 +419,7 @@ class FastRender:
                           self.h, hxx, hxy, hyy, self.spread, self.mfix, self.sxx, self.sxy,
                           self.syy, self.c2, self.dmax, self.q2, self.q4, m2, err, cc.x, cc.y,
                           cc.ax0, cc.ay0, self.s * self.s, dls, *p.kernel_args(), float(p.core),
-                          rmax, table, gsup, hsup, rtrunc, jump, self.tol, self.ps * self.ps, out,
+                          rmax, table, gsup, hsup, rtrunc, jump, tol, self.ps * self.ps, out,
                           busy, bound)
         idx = np.flatnonzero(busy == 1)
         if idx.size:
@@ -389,15 +452,18 @@ class FastRender:
         NX, NY, shape = self.nodes
         mask = np.zeros(NX.size, dtype=np.uint8)
         mark_nodes(np.ascontiguousarray(blist, dtype=np.int64), self.node_rect, shape[1], mask)
-        at = np.flatnonzero(mask)
+        _, _, nodes, done = self._memo
+        outs, have = nodes[hessian], done[hessian]
+        at = np.flatnonzero(mask.view(bool) & ~have)
         self.last_n_nodes += int(at.size)
-        x, y = NX[at], NY[at]
-        outs = [np.zeros(NX.size) for _ in range(3 if hessian else 2)]
-        vals = [np.zeros(at.size) for _ in outs]
-        if hessian:
-            add_hessian(packs, x, y, *vals)
-        else:
-            add_deflection(packs, x, y, *vals)
-        for o, v in zip(outs, vals):
-            o[at] = v
+        if at.size:
+            x, y = NX[at], NY[at]
+            vals = [np.zeros(at.size) for _ in outs]
+            if hessian:
+                add_hessian(packs, x, y, *vals)
+            else:
+                add_deflection(packs, x, y, *vals)
+            for o, v in zip(outs, vals):
+                o[at] = v
+            have[at] = True
         return tuple(o.reshape(shape) for o in outs)

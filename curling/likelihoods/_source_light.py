@@ -25,6 +25,7 @@ import numpy as np
 from ..kernels import nnls as _kn
 from ..parameters import Prior, Uniform
 from ..sources import SersicPack
+from . import _fast_render as _fr
 
 __all__ = ["SHAPE_PARAMS", "SourceLight", "default_priors", "source_param_names", "free_chi2",
            "unit_images"]
@@ -151,6 +152,17 @@ class SourceLight:
         self.b = np.zeros(nsrc)
         #: the fluxes (e-/s) solved in the last call
         self.amplitudes = np.zeros(nsrc)
+        #: upper guesses of the fluxes (e-/s) that set the fast render's tolerance per unit
+        #: flux: twice the input fluxes at first, then 1.5 times the last solved ones (at least
+        #: a tenth of the input flux)
+        self.flux_guess = np.array([2.0 * 10.0 ** (-0.4 * (s.mag - self.zero_point))
+                                    for s in self.sources])
+        self.flux_floor = 0.05 * self.flux_guess
+        #: the fast render's per-source bounds (per unit flux) and tables of the last call
+        self.bounds = None
+        self.tables = [None] * nsrc
+        #: bound (e-/s per pixel) of the last fast model against the full sampling
+        self.last_bound = None
 
     def input_values(self):
         """``{name: input value}`` of the free parameters."""
@@ -257,7 +269,8 @@ class SourceLight:
 
 def unit_images(lk, state, packs):
     """Each source's model image at unit flux (k, npix): lensed, sub-pixel sampled and
-    convolved with the PSF like the data (e-/s per pixel per e-/s of flux).
+    convolved with the PSF like the data (e-/s per pixel per e-/s of flux), full ``s x s``
+    sampling with the exact deflection (the fast render's twin).
 
     Parameters
     ----------
@@ -271,11 +284,7 @@ def unit_images(lk, state, packs):
     light = lk._light
     tx, ty, ax, ay = lk._subpixel_rays(state)
     dls = np.asarray(state.dls_ds, dtype=float)
-    k = len(packs)
-    npix = lk._data.size
-    if light.images is None or light.images.shape != (k, npix):
-        light.images = np.zeros((k, npix))
-    out = light.images
+    out = _image_buffer(lk, len(packs))
     img = lk.image
     for j, p in enumerate(packs):
         row = out[j]
@@ -283,6 +292,40 @@ def unit_images(lk, state, packs):
         render_pixels(tx, ty, ax, ay, dls[j:j + 1], p, lk.subsample, img.pixel_scale, out=row)
         if img.psf is not None:
             row[:] = convolve(row.reshape(img.shape), img.psf).ravel()
+    light.bounds = None
+    return out
+
+
+def _image_buffer(lk, k):
+    light = lk._light
+    npix = lk._data.size
+    if light.images is None or light.images.shape != (k, npix):
+        light.images = np.zeros((k, npix))
+    return light.images
+
+
+def _fast_unit_images(lk, state, packs, which, flux):
+    """The fast render of the unit-flux images of the sources ``which`` into ``light.images``,
+    source k with its pixel tolerance divided by ``flux[k]`` (e-/s), and their bounds (per unit
+    flux) into ``light.bounds``."""
+    from ..simulate import convolve
+    light = lk._light
+    out = _image_buffer(lk, len(packs))
+    if light.bounds is None or light.bounds.shape != out.shape:
+        light.bounds = np.zeros(out.shape)
+    dls = np.asarray(state.dls_ds, dtype=float)
+    img = lk.image
+    ntab = lk._tables[1].shape[1] - 1
+    for j in which:
+        p = packs[j]
+        if light.tables[j] is None or light.tables[j][0] is not p:
+            light.tables[j] = (p, _fr.source_tables(p, ntab))
+        im, bd = lk._fast.image(lk, state.packs, dls, source=j, pack=p,
+                                tables=light.tables[j][1], tol_scale=1.0 / float(flux[j]))
+        if img.psf is not None:
+            im = convolve(im.reshape(img.shape), img.psf).ravel()
+        out[j] = im
+        light.bounds[j] = bd
     return out
 
 
@@ -304,7 +347,33 @@ def free_chi2(lk, state):
     packs = light.unit_packs(state.params)
     if packs is None:
         return math.inf
-    T = unit_images(lk, state, packs)
     if light.model is None or light.model.size != lk._data.size:
         light.model = np.zeros(lk._data.size)
+    if lk._fast is None or not all(k == "dpie" for k in state.packs):
+        T = unit_images(lk, state, packs)
+        return light.solve(T, lk._data, lk._inv_var, lk._used, light.model)
+    # the fast render: source k within tau sigma / (nsrc F_k) per unit flux, F_k an upper guess
+    # of its flux; after the solve, sum_k a_k bound_k <= tau sigma must hold at every pixel, else
+    # the guesses grow to the solved fluxes and the sources are rendered again (then the full
+    # render, which has no error)
+    nsrc = len(packs)
+    guess = light.flux_guess
+    which = range(nsrc)
+    tol = lk._fast.tol
+    for _ in range(3):
+        T = _fast_unit_images(lk, state, packs, which, nsrc * guess)
+        chi2 = light.solve(T, lk._data, lk._inv_var, lk._used, light.model)
+        a = light.amplitudes
+        err = a @ light.bounds
+        if np.all(err <= tol * (1.0 + 1e-12)):
+            light.last_bound = err
+            guess[:] = np.maximum(1.5 * a, light.flux_floor)
+            return chi2
+        low = a > guess
+        if not low.any():
+            break
+        guess[low] = 1.5 * a[low]
+        which = np.flatnonzero(low)
+    T = unit_images(lk, state, packs)
+    light.last_bound = None
     return light.solve(T, lk._data, lk._inv_var, lk._used, light.model)

@@ -44,10 +44,6 @@ def _free_sources(lk, sources, free, priors):
             raise ValueError("pixelated: source_priors given with free_sources=False; free the "
                              "sources (free_sources=True or a list of names) or drop the priors")
         return None
-    if lk.method != "full":
-        raise ValueError(f"pixelated: free_sources needs method='full' (the default with free "
-                         f"sources), got method={lk.method!r}: the fast render tabulates fixed "
-                         f"sources")
     p = lk.pack
     light = _sl.SourceLight(p.sources, free, priors, p.zero_point, p.truncation, p.core,
                             "pixelated")
@@ -76,10 +72,10 @@ class Pixelated(Likelihood):
     zero_point : float, AB mag
         Magnitude of 1 e-/s.
     method : {"fast", "full"}, optional
-        ``"fast"`` (default with fixed sources): the proven fast render (module docstring): every
-        pixel within ``tolerance x sigma_pix`` of the full ``s x s`` sampling, by a-priori
-        bounds. ``"full"`` (default with ``free_sources``): every pixel sampled ``s x s`` with
-        the exact deflection (the reference).
+        ``"fast"`` (default): the proven fast render (module docstring): every pixel within
+        ``tolerance x sigma_pix`` of the full ``s x s`` sampling, by a-priori bounds (with free
+        sources at the solved fluxes). ``"full"``: every pixel sampled ``s x s`` with the exact
+        deflection (the reference).
     tolerance : float (>= 0), units of the pixel's noise sigma
         tau of the fast render: ``|model - model(full s x s)| <= tau sigma_pix`` per pixel
         (with a PSF: ``tau min(sigma_pix)`` before the convolution, so that it holds after).
@@ -111,8 +107,9 @@ class Pixelated(Likelihood):
         (``"source<k>.x"``, ``.y``, ``.r_eff``, ``.n``, ``.q``, ``.phi``, sources numbered from 1
         in the order given) and the fluxes are solved linearly at each call (non-negative
         weighted least squares; the log-likelihood is the profile likelihood, docs/likelihoods.md).
-        A list of such names frees only those (an empty list solves only the fluxes). Uses the
-        full render (``method="full"``, the default with free sources).
+        A list of such names frees only those (an empty list solves only the fluxes). With the
+        fast render each source is rendered at unit flux with its tolerance divided by an upper
+        guess of its flux, and the bound at the solved fluxes is checked (docs/likelihoods.md).
     source_priors : mapping ``{name: Prior}``, optional
         Priors of free source parameters replacing the defaults
         (:func:`curling.likelihoods._source_light.default_priors`: +- 1 arcsec in x, y;
@@ -137,7 +134,6 @@ class Pixelated(Likelihood):
             sources = [sources] if isinstance(sources, Sersic) else sources
         if not isinstance(sources, SersicPack) and len(tuple(sources)) == 0:
             raise ValueError("pixelated: give at least one Sersic source")
-        chosen = method is not None or exact is not None or adaptive is not None
         method = "fast" if method is None else method
         if method not in ("fast", "full"):
             raise ValueError(f"pixelated: method must be 'fast' or 'full', got {method!r}")
@@ -151,8 +147,6 @@ class Pixelated(Likelihood):
             if method != "fast" and method != want:
                 raise ValueError(f"pixelated: {nm}={flag} contradicts method={method!r}")
             method = want
-        if not chosen and free_sources is not False and free_sources is not None:
-            method = "full"  # free sources: the full render (the fast one tabulates fixed sources)
         self.method = method
         self.image = image
         self.subsample = int(subsample)
@@ -232,6 +226,8 @@ class Pixelated(Likelihood):
             if not _sl.free_chi2(self, state) < math.inf:
                 raise ValueError(f"pixelated: source parameters outside their domain at "
                                  f"{state.params}")
+            lb = self._light.last_bound
+            self.last_bound = None if lb is None else lb.reshape(self.image.shape)
             return self._light.model.reshape(self.image.shape).copy()
         packs = state.packs
         dls = np.asarray(state.dls_ds, dtype=float)
