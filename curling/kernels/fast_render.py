@@ -25,7 +25,7 @@ import math
 import numpy as np
 from numba import prange
 
-from ._jit import ijit, jit_fma, pjit, pjit_fma
+from ._jit import ijit, jit, jit_fma, pjit, pjit_fma
 from .interp import _w4
 from .sersic import NTASK, _radius_range, _scratch, _sources_chunk, _tab_index
 
@@ -157,7 +157,7 @@ def classify_blocks(bx, by, axr, ayr, brad, bspread, bmfix, bc2, btol, blk_m1, b
             bbound[bi] = math.inf
 
 
-@pjit
+@jit
 def mark_nodes(blist, rect, nnx, mask):
     """``mask[i, j] = 1`` for the nodes that the blocks ``blist`` interpolate from.
 
@@ -171,7 +171,7 @@ def mark_nodes(blist, rect, nnx, mask):
         Node columns.
     mask : 1-D uint8 array (node rows * nnx,) (written where marked; zero it before)
     """
-    for t in prange(blist.size):
+    for t in range(blist.size):
         b = blist[t]
         for i in range(rect[b, 2], rect[b, 3] + 1):
             for j in range(rect[b, 0], rect[b, 1] + 1):
@@ -181,7 +181,7 @@ def mark_nodes(blist, rect, nnx, mask):
 @pjit_fma
 def render_blocks(bstate, bbound, bexact, nx, ny, bsize, nbx, xc0, yc0, ps, cax0, cay0, axc, ayc,
                   gx, gy, gx0, gy0, h, hxx, hxy, hyy, spread, mfix, sxx, sxy, syy, c2, dmax, q2, q4,
-                  blk_m2, blk_e, sub_x, sub_y, sub_ax0, sub_ay0, nsub, dlsds, x0, y0, cos_p, sin_p,
+                  blk_m2, blk_e, blk_es, sub_x, sub_y, sub_ax0, sub_ay0, nsub, dlsds, x0, y0, cos_p, sin_p,
                   inv_q, inv_re2, c, b, amp, u_trunc, u_core, cap0, cap1, rcore, rmax, table, gsup,
                   hsup, rtrunc, jump, tol, area, out, busy, bound):
     """Render the pixels of the non-empty blocks (module docstring), row by row.
@@ -257,7 +257,11 @@ def render_blocks(bstate, bbound, bexact, nx, ny, bsize, nbx, xc0, yc0, ps, cax0
         Largest ``|delta_j|``.
     q2, q4 : float, arcsec^2 and arcsec^4
     blk_m2, blk_e : 1-D float64 arrays (nblocks,)
-        See :func:`classify_blocks`.
+        See :func:`classify_blocks` (``blk_e``: the error of the centres, 0 where exact).
+    blk_es : 1-D float64 array (nblocks,), arcsec
+        The interpolation error of the free deflection on the node grid, used in the bound of
+        the interpolated s x s sampling (``bound[p]`` of the pixels flagged busy: linear in it,
+        so the caller can rescale it to a finer grid).
     sub_x, sub_y, sub_ax0, sub_ay0 : 1-D float64 arrays (npix * nsub,), arcsec
         Sub-pixel positions and fixed deflection there, pixel-major.
     nsub : int
@@ -308,7 +312,7 @@ def render_blocks(bstate, bbound, bexact, nx, ny, bsize, nbx, xc0, yc0, ps, cax0
         for i in range(task, ny, ntask):
             _render_row(i, bstate, bbound, bexact, nx, bsize, nbx, xc0, yc0, ps, cax0, cay0,
                         axc, ayc, gx, gy, gx0, gy0, h, inv_h, ncol, hxx, hxy, hyy, spread, mfix,
-                        sxx, sxy, syy, c2, dmax, q2, sq2, sq4, blk_m2, blk_e, sub_x, sub_y,
+                        sxx, sxy, syy, c2, dmax, q2, sq2, sq4, blk_m2, blk_e, blk_es, sub_x, sub_y,
                         sub_ax0, sub_ay0, nsub, ppc, nsrc, ntab, dlsds, x0, y0, cos_p, sin_p,
                         inv_q, inv_re2, c, b, amp, u_trunc, u_core, cap0, cap1, rcore, rmax,
                         table, gsup, hsup, rtrunc, jump, tol, area, out, busy, bound, u, ubits,
@@ -319,7 +323,7 @@ def render_blocks(bstate, bbound, bexact, nx, ny, bsize, nbx, xc0, yc0, ps, cax0
 @jit_fma
 def _render_row(i, bstate, bbound, bexact, nx, bsize, nbx, xc0, yc0, ps, cax0, cay0, axc, ayc, gx, gy, gx0,
                gy0, h, inv_h, ncol, hxx, hxy, hyy, spread, mfix, sxx, sxy, syy, c2, dmax, q2, sq2,
-               sq4, blk_m2, blk_e, sub_x, sub_y, sub_ax0, sub_ay0, nsub, ppc, nsrc, ntab, dlsds,
+               sq4, blk_m2, blk_e, blk_es, sub_x, sub_y, sub_ax0, sub_ay0, nsub, ppc, nsrc, ntab, dlsds,
                x0, y0, cos_p, sin_p, inv_q, inv_re2, c, b, amp, u_trunc, u_core, cap0, cap1,
                rcore, rmax, table, gsup, hsup, rtrunc, jump, tol, area, out, busy, bound, u,
                ubits, ebuf, mbits, mf, pa, k1bits, k1f, pb, k2bits, k2f, acc, tx, ty, ax, ay,
@@ -456,7 +460,7 @@ def _render_row(i, bstate, bbound, bexact, nx, bsize, nbx, xc0, yc0, ps, cax0, c
             if smooth and hs < math.inf:
                 v = min(v, g * lin[t] + hs * ld2[t])
             vs[t] += v
-            bb[t] += f * blk_e[bl[t]] * g + (jk if hi >= rt else 0.0)
+            bb[t] += f * blk_es[bl[t]] * g + (jk if hi >= rt else 0.0)
     nb2 = 0
     for t in range(m):
         tt = pl[t]

@@ -31,6 +31,7 @@ import numpy as np
 
 from ..data.pixels import pixel_centers
 from ..kernels import dpie_bounds as _db
+from ..kernels import interp as _ki
 from ..kernels.fast_render import EMPTY, PASSED, PER_PIXEL, classify_blocks, mark_nodes, render_blocks
 from ..mass.profiles import add_deflection, add_hessian
 
@@ -198,6 +199,10 @@ class FastRender:
         self.hsup = curvature_table(lk.pack, lk._tables[0], lk._tables[1].shape[1] - 1)
         self._make_tiles(lk, c, cache, xc, yc, nnx, nny)
         self._zero_nodes = np.zeros((nny, nnx))
+        #: the fine node grid (one node per pixel, two before the first pixel centre): origin
+        #: (arcsec) and shape
+        self.fine = (float(xc[0]) - 2.0 * ps, float(yc[0]) - 2.0 * ps, (ny + 6, nx + 6))
+        self.last_n_fine = None
         self._zero_pix = np.zeros(nx * ny)
         self.last_n_empty_tiles = self.last_n_pass_tiles = self.last_n_tiles = None
         #: free-deflection evaluations at nodes (deflection and Hessian) in the last call
@@ -289,13 +294,14 @@ class FastRender:
         interpolation error is too large, the exact rays at the tiles' reference pixels; the node
         values are kept in the same memo (:meth:`_free_nodes`)."""
         key = tuple(np.asarray(r).tobytes() for r in rows)
-        if self._memo is not None and self._memo[0] == key:
-            return self._memo[1]
+        if self._memo is not None and self._memo["key"] == key:
+            return self._memo["part"]
         c = self.centres
         nb, nt, tb = self.nblocks, self.ntiles, self.tile_blk
         axr = c.ax0[self.tpix].copy()
         ayr = c.ay0[self.tpix].copy()
         bad = np.zeros(nb, dtype=bool)
+        err_f = err_s = np.zeros(nt)
         if free:
             m1, m2, d4 = self._block_bounds(rows)
             add_deflection(packs, self.tx, self.ty, axr, ayr)
@@ -307,8 +313,12 @@ class FastRender:
                 rnd = 1e-14 * float(np.abs(axr - c.ax0[self.tpix]).max()
                                     + np.abs(ayr - c.ay0[self.tpix]).max() + 1.0)
                 err = np.sqrt(ex * ex + ey * ey) * (1.0 + 1e-9) + rnd
+                # the same bound on the fine grid (one node per pixel)
+                err_f = (np.sqrt(ex * ex + ey * ey) * (self.ps / self.h) ** 4 * (1.0 + 1e-9)
+                         + rnd)[tb]
                 # blocks whose proven error is too large: the exact free deflection at their centres
                 bad = err > lk.interp_max_error
+                err_s = err[tb]
                 err = np.where(bad, 0.0, err)
             else:
                 bad[:] = True
@@ -317,11 +327,13 @@ class FastRender:
         else:
             m1 = m2 = err = np.zeros(nt)
         part = (m1, m2, err, bad, axr, ayr)
-        nodes = {False: [np.zeros(self.nodes[0].size) for _ in range(2)],
-                 True: [np.zeros(self.nodes[0].size) for _ in range(3)]}
-        done = {False: np.zeros(self.nodes[0].size, dtype=bool),
-                True: np.zeros(self.nodes[0].size, dtype=bool)}
-        self._memo = (key, part, nodes, done)
+        nn = self.nodes[0].size
+        nf = self.fine[2][0] * self.fine[2][1]
+        self._memo = {"key": key, "part": part, "err_f": err_f, "err_s": err_s,
+                      "nodes": {False: [np.zeros(nn) for _ in range(2)],
+                                True: [np.zeros(nn) for _ in range(3)]},
+                      "done": {False: np.zeros(nn, dtype=bool), True: np.zeros(nn, dtype=bool)},
+                      "fine": [np.zeros(nf), np.zeros(nf)], "fine_done": np.zeros(nf, dtype=bool)}
         return part
 
     def image(self, lk, packs, dls, source=None, pack=None, tables=None, tol_scale=1.0):
@@ -417,11 +429,29 @@ class FastRender:
             render_blocks(state, tbound, texact, nx, ny, self.tile, self.ntx, self.xc0,
                           self.yc0, self.ps, c.ax0, c.ay0, axc, ayc, gx, gy, self.gx0, self.gy0,
                           self.h, hxx, hxy, hyy, self.spread, self.mfix, self.sxx, self.sxy,
-                          self.syy, self.c2, self.dmax, self.q2, self.q4, m2, err, cc.x, cc.y,
+                          self.syy, self.c2, self.dmax, self.q2, self.q4, m2, err,
+                          np.ascontiguousarray(self._memo["err_s"]), cc.x, cc.y,
                           cc.ax0, cc.ay0, self.s * self.s, dls, *p.kernel_args(), float(p.core),
                           rmax, table, gsup, hsup, rtrunc, jump, tol, self.ps * self.ps, out,
                           busy, bound)
         idx = np.flatnonzero(busy == 1)
+        n_fine = 0
+        if idx.size and free and lk.interpolate:
+            # the free deflection interpolated from the fine grid (one node per pixel) where its
+            # bound holds: the interpolated-sampling bound is linear in E (plus the jumps)
+            t = self.tileid[idx]
+            e = self._memo["err_s"][t]
+            ok = e > 0
+            jmp = self.ps * self.ps * float(np.sum(jump)) * (1.0 + 1e-9)
+            bf = np.where(ok, bound[idx] * (self._memo["err_f"][t] / np.where(ok, e, 1.0)) + jmp,
+                          np.inf)
+            ok &= bf <= tol[idx]
+            fine = idx[ok]
+            if fine.size:
+                self._fine_sample(packs, fine, cc, out, dls, p)
+                bound[fine] = bf[ok]
+                n_fine = int(fine.size)
+                idx = idx[~ok]
         if idx.size:
             nsub = self.s * self.s
             sub = (idx[:, None] * nsub + self.offsets[None, :]).ravel()
@@ -433,10 +463,42 @@ class FastRender:
                 add_deflection(packs, tx, ty, ax, ay)
             bound[idx] = 0.0
             out[idx] = render_pixels(tx, ty, ax, ay, dls, p, self.s, self.ps)
+        self.last_n_fine = n_fine
         self.last_n_tiles = int(tlist.size)
         self.last_n_exact = int(idx.size)
         self.last_n_busy = int(np.count_nonzero(busy))
         return out, bound
+
+    def _fine_sample(self, packs, pix, cc, out, dls, p):
+        """Sample the pixels ``pix`` s x s with the free deflection interpolated from the fine
+        node grid (its nodes evaluated once per lens, where first needed)."""
+        from ..simulate import render_pixels
+        gxf0, gyf0, (nyf, nxf) = self.fine
+        ny, nx = self.shape
+        i, j = np.divmod(pix, nx)
+        d = np.arange(5)
+        rows = (i[:, None, None] + d[None, :, None])
+        cols = (j[:, None, None] + d[None, None, :])
+        need = np.zeros(nyf * nxf, dtype=bool)
+        need[(rows * nxf + cols).ravel()] = True
+        gx, gy = self._memo["fine"]
+        have = self._memo["fine_done"]
+        at = np.flatnonzero(need & ~have)
+        if at.size:
+            r, q = np.divmod(at, nxf)
+            vx, vy = np.zeros(at.size), np.zeros(at.size)
+            add_deflection(packs, gxf0 + q * self.ps, gyf0 + r * self.ps, vx, vy)
+            gx[at] = vx
+            gy[at] = vy
+            have[at] = True
+            self.last_n_nodes += int(at.size)
+        nsub = self.s * self.s
+        sub = (pix[:, None] * nsub + self.offsets[None, :]).ravel()
+        tx, ty = cc.x[sub], cc.y[sub]
+        ax, ay = cc.ax0[sub].copy(), cc.ay0[sub].copy()
+        _ki.bicubic_add(gx.reshape(nyf, nxf), gy.reshape(nyf, nxf), gxf0, gyf0, self.ps, tx, ty,
+                        ax, ay)
+        out[pix] = render_pixels(tx, ty, ax, ay, dls, p, self.s, self.ps)
 
     def tile_pixels(self, tiles):
         """Flat indices of the pixels of the tiles ``tiles`` (1-D int array), tile by tile."""
@@ -452,8 +514,7 @@ class FastRender:
         NX, NY, shape = self.nodes
         mask = np.zeros(NX.size, dtype=np.uint8)
         mark_nodes(np.ascontiguousarray(blist, dtype=np.int64), self.node_rect, shape[1], mask)
-        _, _, nodes, done = self._memo
-        outs, have = nodes[hessian], done[hessian]
+        outs, have = self._memo["nodes"][hessian], self._memo["done"][hessian]
         at = np.flatnonzero(mask.view(bool) & ~have)
         self.last_n_nodes += int(at.size)
         if at.size:
