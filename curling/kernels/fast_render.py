@@ -29,7 +29,7 @@ from ._jit import ijit, jit, jit_fma, pjit, pjit_fma
 from .interp import _w4
 from .sersic import NTASK, _radius_range, _scratch, _sources_chunk, _tab_index
 
-__all__ = ["classify_blocks", "render_blocks", "mark_nodes", "EMPTY", "PASSED", "PER_PIXEL"]
+__all__ = ["classify_blocks", "render_blocks", "mark_nodes", "mark_fine", "EMPTY", "PASSED", "PER_PIXEL"]
 
 EMPTY = 0
 PASSED = 1
@@ -176,6 +176,28 @@ def mark_nodes(blist, rect, nnx, mask):
         for i in range(rect[b, 2], rect[b, 3] + 1):
             for j in range(rect[b, 0], rect[b, 1] + 1):
                 mask[i * nnx + j] = 1
+
+
+@jit
+def mark_fine(pix, nx, nxf, need):
+    """``need[(i + a) nxf + j + b] = True`` for a, b in 0..4 and each pixel ``pix = i nx + j``:
+    the 5 x 5 nodes of the fine grid (one node per pixel, node (0, 0) two pixels before pixel
+    (0, 0)) that the bicubic stencils of the pixel's sub-pixels read.
+
+    Parameters
+    ----------
+    pix : 1-D int64 array
+    nx, nxf : int
+        Pixels and fine nodes along x.
+    need : 1-D bool array (fine nodes) (written where marked)
+    """
+    for t in range(pix.size):
+        i = pix[t] // nx
+        j = pix[t] - i * nx
+        for a in range(5):
+            r = (i + a) * nxf + j
+            for b in range(5):
+                need[r + b] = True
 
 
 @pjit_fma

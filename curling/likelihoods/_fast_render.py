@@ -32,7 +32,15 @@ import numpy as np
 from ..data.pixels import pixel_centers
 from ..kernels import dpie_bounds as _db
 from ..kernels import interp as _ki
-from ..kernels.fast_render import EMPTY, PASSED, PER_PIXEL, classify_blocks, mark_nodes, render_blocks
+from ..kernels.fast_render import (
+    EMPTY,
+    PASSED,
+    PER_PIXEL,
+    classify_blocks,
+    mark_fine,
+    mark_nodes,
+    render_blocks,
+)
 from ..mass.profiles import add_deflection, add_hessian
 
 __all__ = ["FastRender", "curvature_table", "source_tables"]
@@ -475,12 +483,8 @@ class FastRender:
         from ..simulate import render_pixels
         gxf0, gyf0, (nyf, nxf) = self.fine
         ny, nx = self.shape
-        i, j = np.divmod(pix, nx)
-        d = np.arange(5)
-        rows = (i[:, None, None] + d[None, :, None])
-        cols = (j[:, None, None] + d[None, None, :])
         need = np.zeros(nyf * nxf, dtype=bool)
-        need[(rows * nxf + cols).ravel()] = True
+        mark_fine(np.ascontiguousarray(pix, dtype=np.int64), nx, nxf, need)
         gx, gy = self._memo["fine"]
         have = self._memo["fine_done"]
         at = np.flatnonzero(need & ~have)
