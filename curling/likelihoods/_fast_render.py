@@ -322,12 +322,15 @@ class FastRender:
                                     + np.abs(ayr - c.ay0[self.tpix]).max() + 1.0)
                 err = np.sqrt(ex * ex + ey * ey) * (1.0 + 1e-9) + rnd
                 # the same bound on the fine grid (one node per pixel)
-                err_f = (np.sqrt(ex * ex + ey * ey) * (self.ps / self.h) ** 4 * (1.0 + 1e-9)
-                         + rnd)[tb]
+                err_fb = (np.sqrt(ex * ex + ey * ey) * (self.ps / self.h) ** 4 * (1.0 + 1e-9)
+                          + rnd)
+                err_f = err_fb[tb]
                 # blocks whose proven error is too large: the exact free deflection at their centres
                 bad = err > lk.interp_max_error
                 err_s = err[tb]
-                err = np.where(bad, 0.0, err)
+                # their centres are exact; the fine grid's error stands for it in the discs, which
+                # then hold the fine-interpolated sub-pixel rays too
+                err = np.where(bad, err_fb, err)
             else:
                 bad[:] = True
                 err = np.zeros(nb)
