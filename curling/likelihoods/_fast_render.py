@@ -101,6 +101,12 @@ def curvature_table(pack, rmax, n_table):
     return out
 
 
+def _cells(n, side):
+    """First and last pixel index of each run of ``side`` pixels along an axis of ``n``."""
+    first = np.arange((n + side - 1) // side) * side
+    return first, np.minimum(first + side, n) - 1
+
+
 def source_tables(pack, n_table):
     """The profile tables the fast render needs for ``pack``.
 
@@ -180,12 +186,9 @@ class FastRender:
         # blocks of B x B pixels; their boxes hold the pixels and the stencils of their points
         B = lk.block
         self.block = B
-        self.nbx = (nx + B - 1) // B
-        nby = (ny + B - 1) // B
-        j0 = np.arange(self.nbx) * B
-        j1 = np.minimum(j0 + B, nx) - 1
-        i0 = np.arange(nby) * B
-        i1 = np.minimum(i0 + B, ny) - 1
+        j0, j1 = _cells(nx, B)
+        i0, i1 = _cells(ny, B)
+        self.nbx = j0.size
         pad = 0.5 * ps + 2.0 * h
         XL, YL = np.meshgrid(xc[j0] - pad, yc[i0] - pad)
         XH, YH = np.meshgrid(xc[j1] + pad, yc[i1] + pad)
@@ -226,12 +229,10 @@ class FastRender:
         B = self.block
         T = math.gcd(int(lk.tile), B)
         self.tile = T
-        self.ntx = (nx + T - 1) // T
-        nty = (ny + T - 1) // T
-        j0 = np.arange(self.ntx) * T
-        j1 = np.minimum(j0 + T, nx) - 1
-        i0 = np.arange(nty) * T
-        i1 = np.minimum(i0 + T, ny) - 1
+        j0, j1 = _cells(nx, T)
+        i0, i1 = _cells(ny, T)
+        self.ntx = j0.size
+        nty = i0.size
         TI, TJ = np.meshgrid(np.arange(ny) // T, np.arange(nx) // T, indexing="ij")
         #: tile of each pixel
         self.tileid = np.ascontiguousarray((TI * self.ntx + TJ).ravel())
