@@ -406,7 +406,7 @@ class SersicPack:
 
     def radial_tables(self, n_table=4096):
         """Monotone tables of each source's (cored, truncated) profile against the elliptical
-        radius, the input of the adaptive renderer (:func:`curling.kernels.sersic.adaptive_pixels`).
+        radius, the input of the fast render's bounds (:mod:`curling.kernels.fast_render`).
 
         The profile as the kernels evaluate it, ``I(R)`` (core cap for R < core, Sérsic up to the
         truncation radius R_t, 0 beyond), is non-increasing in the elliptical radius R (the cap

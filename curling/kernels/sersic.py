@@ -51,7 +51,7 @@ from numba import prange
 
 # the polynomial log/exp below run under the fused multiply-add policies of _jit (pjit_fma,
 # jit_fma): half the cost, the profile within 1e-14 of numpy (tests/test_sources.py)
-from ._jit import ijit, jit_fma, pjit, pjit_fma
+from ._jit import ijit, jit_fma, pjit_fma
 
 #: sub-pixels handled together by one task step (scratch stays in L1/L2)
 CHUNK = 2048
@@ -339,129 +339,7 @@ def log_exp_check(x, out_log, out_exp):
         out_exp[i] = p * np.array([kb]).view(np.float64)[0]
 
 
-# --------------------------------------------------------------------------------------------
-# adaptive sampling: one pass over the pixels with a proven bound per pixel
-# --------------------------------------------------------------------------------------------
 @ijit
 def _tab_index(r, rmax, ntab):
     """floor(N sqrt(r / rmax)) (node i is at rmax (i/N)^2), as a float (may exceed N)."""
     return math.floor(ntab * math.sqrt(r / rmax))
-
-
-@pjit
-def adaptive_pixels(nx, ny, xc0, yc0, ps, axc, ayc, spread_fix, dmax, lx0, ly0, leps, la, ls, lb0,
-                    err_free, dlsds, x0, y0, cos_p, sin_p, inv_q, rmax, table, gsup, rtrunc, jump,
-                    tol_sb, area, out, busy, bound):
-    """Classify the pixels and give the smooth ones their light, with a bound per pixel.
-
-    For pixel p (centre theta_c, sub-pixels theta_j = theta_c + delta_j, |delta_j| <= dmax) and
-    source k (distance ratio f), every *exact* sub-pixel position ``beta_j = theta_j - f
-    alpha(theta_j)`` lies within ``rho = dmax + f (spread_fix[p] + H_p dmax + 2 err_free)`` of the
-    computed centre position ``beta_c = theta_c - f (axc, ayc)[p]``, where ``spread_fix[p] =
-    max_j |alpha_fix(theta_j) - alpha_fix(theta_c)|`` (cached), ``H_p`` bounds the norm of the
-    free dPIEs' Hessian on the pixel and ``err_free`` bounds the error of the free deflection
-    in (axc, ayc) (0 when exact). The elliptical radius R is (1/q)-Lipschitz, so every sample
-    has R in ``[R_lo, R_hi] = R_c -+ rho/q``; the profile is non-increasing in R, so each
-    sample's light, and any value taken from the table at ``R_c``, lies in
-    ``[table_low(R_hi), table_up(R_lo)]``. Their difference V bounds the error of the table
-    value against the mean of the exact sub-samples.
-
-    * ``R_lo >= R_t`` for every source: no light (exact, as the truncation).
-    * ``sum_k V_k <= tol_sb[p]``: smooth; ``out[p] = area * sum_k table(R_c)``,
-      ``bound[p] = area * sum_k V_k``, ``busy[p] = 0``.
-    * else busy (``busy[p] = 1``, ``out[p] = 0``): the caller samples it s x s;
-      ``bound[p] = area * sum_k (f err_free / q sup_{R >= R_lo} |I'| + jump_k [R_hi >= R_t])``
-      bounds the error of that sampling when it uses the interpolated free deflection.
-
-    ``H_p = sum_l s/(s-a) b0 (1+eps) / sqrt(a^2 (1+eps)^2 + r_min^2)`` (r_min: distance of the
-    pixel's disc to the lens centre): the Hessian of a PIEMD is positive semi-definite with trace
-    ``b q / psi``, ``psi >= q sqrt(c^2 + r^2)``, and a dPIE is the difference of two PIEMDs whose
-    second has the larger psi.
-
-    Parameters
-    ----------
-    nx, ny : int
-    xc0, yc0 : float, arcsec
-        Centre of pixel (0, 0); pixel (i, j) is at ``(xc0 + j ps, yc0 + i ps)``.
-    ps : float, arcsec
-    axc, ayc : 1-D arrays (npix,), arcsec
-        Deflection (D_ls/D_s = 1) at the pixel centres.
-    spread_fix : 1-D array (npix,), arcsec
-    dmax : float, arcsec
-    lx0, ly0, leps, la, ls, lb0 : 1-D arrays (nfree,)
-        The free dPIE rows (centre, eps, core, cut, b0; arcsec).
-    err_free : float, arcsec
-    dlsds : 1-D array (nsrc,)
-    x0, y0, cos_p, sin_p, inv_q : 1-D arrays (nsrc,)
-        Source centres and orientations.
-    rmax, table, gsup, rtrunc : see :meth:`curling.sources.SersicPack.radial_tables`
-    jump : 1-D array (nsrc,), e-/s/arcsec^2
-        Light at the truncation radius (``t I_e``; 0 when not truncated).
-    tol_sb : 1-D array (npix,), e-/s/arcsec^2
-        Tolerance of the smooth class (``tau sigma_p / area``).
-    area : float, arcsec^2
-    out, bound : 1-D float64 arrays (npix,), e-/s per pixel (written)
-    busy : 1-D uint8 array (npix,) (written)
-    """
-    nsrc = x0.size
-    nl = lx0.size
-    ntab = table.shape[1] - 1
-    for i in prange(ny):
-        ty = yc0 + i * ps
-        for j in range(nx):
-            p = i * nx + j
-            tx = xc0 + j * ps
-            hb = 0.0
-            for m in range(nl):
-                r = math.sqrt((tx - lx0[m]) ** 2 + (ty - ly0[m]) ** 2)
-                rmin = max(0.0, r - dmax)
-                opl = 1.0 + leps[m]
-                ca = la[m] * opl
-                fac = 1.0 if ls[m] == math.inf else ls[m] / (ls[m] - la[m])
-                d = math.sqrt(ca * ca + rmin * rmin)
-                hb += math.inf if d == 0.0 else fac * lb0[m] * opl / d
-            vsum = 0.0
-            est = 0.0
-            bb = 0.0
-            for k in range(nsrc):
-                f = dlsds[k]
-                rho = dmax + f * (spread_fix[p] + hb * dmax + 2.0 * err_free)
-                rc, rlo, rhi = _radius_range(tx, ty, f, axc[p], ayc[p], x0[k], y0[k], cos_p[k],
-                                             sin_p[k], inv_q[k], rho)
-                rt = rtrunc[k]
-                if rlo >= rt:
-                    continue
-                rm = rmax[k]
-                ilo = _tab_index(rlo, rm, ntab) - 1.0
-                if ilo < 0.0:
-                    ilo = 0.0
-                if ilo >= ntab:
-                    up = table[k, ntab]
-                    gs = gsup[k, ntab]
-                else:
-                    up = table[k, int(ilo)]
-                    gs = gsup[k, int(ilo)]
-                ihi = _tab_index(rhi, rm, ntab) + 2.0
-                low = table[k, int(ihi)] if (ihi <= ntab and rhi < rt) else 0.0
-                ic = _tab_index(rc, rm, ntab)
-                if ic >= ntab or rc >= rt:
-                    e = 0.0
-                else:
-                    n0 = int(ic)
-                    r0 = rm * (n0 / ntab) ** 2
-                    r1 = rm * ((n0 + 1) / ntab) ** 2
-                    w = (rc - r0) / (r1 - r0)
-                    w = min(1.0, max(0.0, w))
-                    e = table[k, n0] + w * (table[k, n0 + 1] - table[k, n0])
-                    e = min(up, max(low, e))
-                vsum += (up - low) * (1.0 + 1e-12)
-                est += e
-                bb += f * err_free * inv_q[k] * gs + (jump[k] if rhi >= rt else 0.0)
-            if vsum <= tol_sb[p]:
-                out[p] = area * est
-                bound[p] = area * vsum
-                busy[p] = 0
-            else:
-                out[p] = 0.0
-                bound[p] = area * bb
-                busy[p] = 1
