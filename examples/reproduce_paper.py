@@ -32,7 +32,6 @@ from curling.critical import critical_curves
 from curling.grid import Grid
 from curling.results import Results
 from curling.runs import RunDir, build_model, fit
-from curling.samplers.emcee import EmceeSampler
 
 POINT = ("image_plane", "source_plane")   # the paper's point fits: the image plane (Eq. 12)
 PIXELATED = "pixelated"
@@ -194,7 +193,7 @@ def main(argv=None):
     args = parse(argv)
     os.makedirs(args.out, exist_ok=True)
     warnings.simplefilter("ignore")        # unconverged chains are reported in the summary
-    point_opts = dict(QUICK if args.quick else EmceeSampler.PAPER)
+    point_opts = dict(QUICK if args.quick else paper.EMCEE_SETTING)
     search_opts = dict(QUICK_SEARCH) if args.quick else None
     grid = Grid(72.0, 0.18)
     summary = {"reference": paper.REFERENCE, "paper": paper.as_dict(), "quick": args.quick,
@@ -237,7 +236,7 @@ def main(argv=None):
         num, prof, mu_best = fit_numbers(run, cluster, lk, res, meta, grid, mu_fid, args.draws)
         if lk == PIXELATED:
             num["per_call_ms_measured"] = pixelated_call_ms(run, res.best_theta)
-            full = EmceeSampler.PAPER
+            full = paper.EMCEE_SETTING
             num["projected_paper_setting_h"] = (full["nwalkers"] * full["nsteps"]
                                                 * num["per_call_ms"] / 3.6e6)
         else:

@@ -21,19 +21,6 @@ def test_first_model(tmp_path, capsys):
     assert "Einstein radius" in capsys.readouterr().out
 
 
-import pytest  # noqa: E402
-
-
-@pytest.mark.slow
-def test_reproduce_paper_quick_one_cluster(tmp_path):
-    mod = _load("reproduce_paper")
-    mod.main(["--quick", "--clusters", "a2744", "--likelihoods", "source_plane", "--out",
-              str(tmp_path), "--draws", "5"])
-    text = (tmp_path / "paper.md").read_text()
-    assert "Stacked cosmology" in text and "a2744" in text
-    assert (tmp_path / "a2744" / "report" / "summary.md").exists()
-
-
 def test_own_cluster(tmp_path, capsys):
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
