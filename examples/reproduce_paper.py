@@ -121,10 +121,19 @@ def run_fit(run, likelihood, options, seed, search_options):
     return res, meta, False
 
 
+def input_params(cluster):
+    """The input values of the parameters (``MockCluster.truth["params"]`` without placing the
+    sources again): for the comparisons only."""
+    p = dict(cluster.mass.params)
+    p["cosmology.omega_m"] = cluster.mass.cosmology.omega_m
+    p["cosmology.w"] = cluster.mass.cosmology.w
+    return p
+
+
 def fit_numbers(run, cluster, likelihood, res, meta, grid, mu_fid, draws):
     """Everything compared with the input model: pulls, magnification bias, mass profile."""
     model, _ = build_model(run, likelihood)
-    truth = cluster.truth["params"]
+    truth = input_params(cluster)
     q = res.quantiles([0.16, 0.5, 0.84])
     params = {}
     for j, p in enumerate(res.param_names):
