@@ -233,6 +233,7 @@ def main(argv=None):
         jobs.append((args.pixelated_cluster, PIXELATED, pix,
                      dict(search_opts or {}, **PIX_SEARCH)))
     cache = {}
+    kept = {}                              # the pixelated cluster's fits: the joint figures
     for name, lk, opts, sopts in jobs:
         run = run_dir(args.out, name, args.seed)
         if name not in cache:
@@ -263,9 +264,32 @@ def main(argv=None):
                 curves = critical_curves(cluster.mass, Z_S, grid=Grid(80.0, 0.25))
                 figures.plot_relative_error(analysis.relative_error_map(mu_best, mu_fid), grid,
                                             curves, os.path.join(args.out, f"{tag}_relerr.png"))
+                kept[lk] = (res, analysis.conditional_median(mu_best, mu_fid))
         save()
+    if kept:
+        comparison_figures(args, kept, input_params(cache[args.pixelated_cluster][0]))
     print(markdown(summary))
     return summary
+
+
+def comparison_figures(args, kept, truth):
+    """The pixelated cluster's fits on common axes: the conditional median of the recovered
+    magnification (paper Fig. 7) and, with a pixelated fit, the point and pixelated posteriors
+    overlaid (paper Fig. 3)."""
+    import logging
+    name = args.pixelated_cluster
+    kinds = sorted({"pixelated" if lk == PIXELATED else "point" for lk in kept})
+    figures.plot_conditional_median({lk: c for lk, (_, c) in kept.items()},
+                                    os.path.join(args.out, f"{name}_conditional_median.png"),
+                                    paper=kinds)
+    if PIXELATED in kept and POINT[0] in kept:
+        logging.disable(logging.WARNING)   # the corner package logs every empty contour level
+        try:
+            figures.corner_compare(kept[POINT[0]][0], kept[PIXELATED][0],
+                                   labels=(POINT[0], PIXELATED), truths=truth,
+                                   path=os.path.join(args.out, f"{name}_corner.png"))
+        finally:
+            logging.disable(logging.NOTSET)
 
 
 def _q(d, n=3):
