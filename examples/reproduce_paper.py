@@ -186,8 +186,13 @@ def stacked(pdfs):
                 for p in ("cosmology.omega_m", "cosmology.w")}
 
 
-def pixelated_call_ms(run, theta, n=10):
-    """Wall time of one pixelated log-probability call at ``theta`` (ms, median of ``n``)."""
+def pixelated_call_ms(run, theta, reuse=True, n=10):
+    """Wall time of one pixelated log-probability call at ``theta`` (ms, median of ``n``),
+    measured once after the fit and kept in its directory (``call_ms.json``)."""
+    path = os.path.join(run.fit_dir(PIXELATED, "emcee"), "call_ms.json")
+    if reuse and os.path.isfile(path):
+        with open(path) as fh:
+            return json.load(fh)["ms"]
     model, _ = build_model(run, PIXELATED)
     model.log_prob(theta)                  # compile / warm
     ts = []
@@ -195,7 +200,9 @@ def pixelated_call_ms(run, theta, n=10):
         t0 = time.perf_counter()
         model.log_prob(theta)
         ts.append(time.perf_counter() - t0)
-    return 1e3 * float(np.median(ts))
+    ms = 1e3 * float(np.median(ts))
+    _write_json(path, {"ms": ms, "n": n, "load_average": list(os.getloadavg())})
+    return ms
 
 
 def main(argv=None):
@@ -245,7 +252,7 @@ def main(argv=None):
         res, meta, done = run_fit(run, lk, opts, args.seed, sopts)
         num, prof, mu_best = fit_numbers(run, cluster, lk, res, meta, grid, mu_fid, args.draws)
         if lk == PIXELATED:
-            num["per_call_ms_measured"] = pixelated_call_ms(run, res.best_theta)
+            num["per_call_ms_measured"] = pixelated_call_ms(run, res.best_theta, done)
             full = paper.EMCEE_SETTING
             num["projected_paper_setting_h"] = (full["nwalkers"] * full["nsteps"]
                                                 * num["per_call_ms"] / 3.6e6)
