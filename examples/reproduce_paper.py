@@ -229,6 +229,7 @@ def main(argv=None):
                     figures.plot_cosmology(d, st, os.path.join(args.out,
                                                                f"cosmology_stack_{lk}.png"))
         summary["seconds"] = time.perf_counter() - t_all
+        summary["load_average_now"] = list(os.getloadavg())
         _write_json(os.path.join(args.out, "summary.json"), summary)
         _write_text(os.path.join(args.out, "summary.md"), markdown(summary))
 
