@@ -37,6 +37,7 @@ POINT = ("image_plane", "source_plane")   # the paper's point fits: the image pl
 PIXELATED = "pixelated"
 Z_S = 10.0                                 # source redshift of the magnification analysis
 RADII = (5.0, 10.0, 20.0, 40.0, 60.0)      # arcsec, the mass-profile table
+PROFILE_RADII = np.unique(np.r_[RADII, np.arange(2.0, 61.0, 2.0)])   # arcsec, its figure
 QUICK = {"nwalkers": 20, "nsteps": 60, "burn": 20}
 QUICK_SEARCH = {"ndraw": 300, "maxiter": 20, "popsize": 5, "local_maxiter": 300,
                 "target_maxiter": 100}
@@ -145,7 +146,7 @@ def fit_numbers(run, cluster, likelihood, res, meta, grid, mu_fid, draws):
                      "pull": None if t is None or sig <= 0 else (med - t) / sig}
     mu_best = analysis.magnification_map(model, res.best_theta, grid, Z_S)
     mu_med = analysis.magnification_map(model, res.median_theta, grid, Z_S)
-    prof = analysis.mass_profile(model, res, np.asarray(RADII), n_draws=draws, seed=0,
+    prof = analysis.mass_profile(model, res, PROFILE_RADII, n_draws=draws, seed=0,
                                  truth=cluster.mass)
     st = res.settings
     ncall = st.get("ncall") or 0
@@ -171,7 +172,7 @@ def fit_numbers(run, cluster, likelihood, res, meta, grid, mu_fid, draws):
                       analysis.magnification_bias(mu_best, mu_fid).items()},
         "bias_median": {f"{k:g}": float(v) for k, v in
                         analysis.magnification_bias(mu_med, mu_fid).items()},
-        "mass_profile": {"radii_arcsec": list(RADII), "n_draws": int(prof["n_draws"]),
+        "mass_profile": {"radii_arcsec": PROFILE_RADII.tolist(), "n_draws": int(prof["n_draws"]),
                          **{k: np.asarray(prof[k]).tolist()
                             for k in ("median", "p16", "p84", "truth", "best")}},
     }, prof, mu_best
@@ -354,7 +355,8 @@ def markdown(s):
         for lk, v in fits.items():
             p = v["mass_profile"]
             cells = [f"{m / t:.3f} ({lo / t:.3f}-{hi / t:.3f})"
-                     for m, lo, hi, t in zip(p["median"], p["p16"], p["p84"], p["truth"])]
+                     for r, m, lo, hi, t in zip(p["radii_arcsec"], p["median"], p["p16"],
+                                                p["p84"], p["truth"]) if r in RADII]
             out.append(f"| {name} | {lk} | " + " | ".join(cells) + " |")
     pix = [(n, v[PIXELATED]) for n, v in s["clusters"].items() if PIXELATED in v]
     for name, v in pix:
