@@ -41,7 +41,6 @@ PROFILE_RADII = np.unique(np.r_[RADII, np.arange(2.0, 61.0, 2.0)])   # arcsec, i
 QUICK = {"nwalkers": 20, "nsteps": 60, "burn": 20}
 QUICK_SEARCH = {"ndraw": 300, "maxiter": 20, "popsize": 5, "local_maxiter": 300,
                 "target_maxiter": 100}
-PIX_SEARCH = {"target_maxiter": 150}       # Nelder-Mead budget on the pixelated likelihood
 
 
 def parse(argv=None):
@@ -59,6 +58,9 @@ def parse(argv=None):
                          "paper: 10000)")
     ap.add_argument("--pixelated-walkers", type=int, default=100, metavar="N")
     ap.add_argument("--pixelated-cluster", default="a2744", choices=names)
+    ap.add_argument("--pixelated-search-maxiter", type=int, default=2000, metavar="N",
+                    help="Nelder-Mead iterations of the search's last stage on the pixelated "
+                         "likelihood (~1.5 calls each; default 2000)")
     ap.add_argument("--out", default="paper-run", help="output directory")
     ap.add_argument("--seed", type=int, default=0, help="seed of the mock clusters and the fits")
     ap.add_argument("--draws", type=int, default=None,
@@ -240,7 +242,7 @@ def main(argv=None):
         pix = {"nwalkers": args.pixelated_walkers, "nsteps": args.pixelated_steps,
                "burn": int(round(0.3 * args.pixelated_steps))}
         jobs.append((args.pixelated_cluster, PIXELATED, pix,
-                     dict(search_opts or {}, **PIX_SEARCH)))
+                     dict(search_opts or {}, target_maxiter=args.pixelated_search_maxiter)))
     cache = {}
     kept = {}                              # the pixelated cluster's fits: the joint figures
     for name, lk, opts, sopts in jobs:
