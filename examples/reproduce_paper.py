@@ -58,9 +58,9 @@ def parse(argv=None):
                          "paper: 10000)")
     ap.add_argument("--pixelated-walkers", type=int, default=100, metavar="N")
     ap.add_argument("--pixelated-cluster", default="a2744", choices=names)
-    ap.add_argument("--pixelated-search-maxiter", type=int, default=2000, metavar="N",
+    ap.add_argument("--pixelated-search-maxiter", type=int, default=None, metavar="N",
                     help="Nelder-Mead iterations of the search's last stage on the pixelated "
-                         "likelihood (~1.5 calls each; default 2000)")
+                         "likelihood (~1.5 calls each; default 2000, quick: 100)")
     ap.add_argument("--out", default="paper-run", help="output directory")
     ap.add_argument("--seed", type=int, default=0, help="seed of the mock clusters and the fits")
     ap.add_argument("--draws", type=int, default=None,
@@ -76,6 +76,10 @@ def parse(argv=None):
                  f"{args.pixelated_walkers}")
     if args.clusters is None:
         args.clusters = [args.pixelated_cluster] if args.quick else names
+    if args.pixelated_search_maxiter is None:
+        args.pixelated_search_maxiter = 100 if args.quick else 2000
+    if args.pixelated_search_maxiter < 1:
+        ap.error(f"--pixelated-search-maxiter must be >= 1, got {args.pixelated_search_maxiter}")
     if args.draws is None:
         args.draws = 50 if args.quick else 2000
     return args

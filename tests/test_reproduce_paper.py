@@ -97,11 +97,12 @@ def test_quick_run_is_blind_and_resumes(tmp_path, capsys):
 def test_options_are_checked():
     mod = _load()
     for argv in (["--pixelated-steps", "-1"], ["--pixelated-walkers", "4"],
-                 ["--clusters", "nowhere"]):
+                 ["--clusters", "nowhere"], ["--pixelated-search-maxiter", "0"]):
         with pytest.raises(SystemExit):
             mod.parse(argv)
     a = mod.parse(["--quick"])
     assert a.clusters == ["a2744"] and a.draws == 50 and a.pixelated_steps == 0
+    assert a.pixelated_search_maxiter == 100 and mod.parse([]).pixelated_search_maxiter == 2000
     assert mod.parse([]).clusters == list(curling.clusters.available())
 
 
