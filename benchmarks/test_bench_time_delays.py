@@ -1,7 +1,8 @@
 """Time-delay benchmark: the ``time_delay`` term added to an image-plane ``Model.log_prob`` on the
 A2744-like cluster with its 223 members (halo1's 7 parameters, (omega_m, w) and H0 free) and on
 the MACS0138-like lensed-supernova mock (halo1's 7 parameters and H0 free, Omega_m fixed: the
-experiment of docs/time_delays.md).
+experiment of docs/time_delays.md), and on the latter the pixelated likelihood alone and with the
+time-delay term (its per-call cost sets the length of the pixelated fit of docs/time_delays.md).
 
 Target: the time-delay term adds <= 10 % to the image-plane call (not asserted: compare the rows
 of one group, measured in the same run). Reference row: one elliptical dPIE deflection on
@@ -16,6 +17,7 @@ from astropy import units as u
 from curling import DPIE, MassModel, clusters
 from curling.data.time_delays import TimeDelays
 from curling.likelihoods.image_plane import ImagePlane
+from curling.likelihoods.pixelated import Pixelated
 from curling.likelihoods.time_delay import TimeDelay
 from curling.model import Model
 from curling.parameters import Uniform, paper_priors
@@ -116,5 +118,19 @@ def test_macs0138_image_plane_only(benchmark, macs0138):
 @pytest.mark.benchmark(group="log_prob-time_delay-macs0138")
 def test_macs0138_image_plane_and_time_delay(benchmark, macs0138):
     m = Model(macs0138.mass, [ImagePlane.for_cluster(macs0138), TimeDelay.for_cluster(macs0138)],
+              _priors_h0(macs0138))
+    _run(benchmark, m, macs0138)
+
+
+@pytest.mark.benchmark(group="log_prob-time_delay-macs0138-pixelated")
+def test_macs0138_pixelated_only(benchmark, macs0138):
+    """The per-call cost that sets the length of the pixelated fit of docs/time_delays.md."""
+    m = Model(macs0138.mass, [Pixelated.for_cluster(macs0138)], _priors_h0(macs0138))
+    _run(benchmark, m, macs0138)
+
+
+@pytest.mark.benchmark(group="log_prob-time_delay-macs0138-pixelated")
+def test_macs0138_pixelated_and_time_delay(benchmark, macs0138):
+    m = Model(macs0138.mass, [Pixelated.for_cluster(macs0138), TimeDelay.for_cluster(macs0138)],
               _priors_h0(macs0138))
     _run(benchmark, m, macs0138)

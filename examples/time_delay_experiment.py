@@ -1,25 +1,33 @@
 """H0 from the time delays of a lensed supernova: the follow-up experiment of CURLING II
 (Xie, Shan, Shu, Li et al. 2025, arXiv:2510.07131) on the MACS0138-like mock.
 
-    python examples/time_delay_experiment.py --quick     # a minute or two (very short chains)
-    python examples/time_delay_experiment.py             # the run of docs/time_delays.md
+    python examples/time_delay_experiment.py --quick     # a few minutes (very short chains)
+    python examples/time_delay_experiment.py             # the runs of docs/time_delays.md
+    python examples/time_delay_experiment.py --free-omega-m --skip-pixelated   # Omega_m free too
 
-Two fits, halo1's 7 parameters and H0 free (Omega_m and w fixed: the paper's main case):
+Halo1's 7 parameters and H0 free (Omega_m and w fixed: the paper's main case), every fit started
+blind (the staged search of ``curling.search`` from the priors, as ``curling fit --start
+search``: prior draws, differential evolution and Nelder-Mead on the source-plane likelihood,
+Nelder-Mead on the fit's own, walkers drawn from the local curvature; no truth is read):
 
 1. ``time_delay + image_plane`` through the command line, exactly as
 
        curling simulate macs0138 --out OUT/macs0138
-       curling fit OUT/macs0138 --likelihood image_plane --likelihood time_delay --start map \\
-           --nwalkers N --nsteps S --burn B
+       curling fit OUT/macs0138 --likelihood image_plane --likelihood time_delay \\
+           --start search --nwalkers W --nsteps S
 
-   (``--start map``: a source-plane MAP from 8 prior draws refined on the fit's likelihood; no
-   truth is read);
-2. ``time_delay + pixelated`` through the Python API (the same Model as ``curling fit
-   --likelihood pixelated --likelihood time_delay``), its walkers started around a MAP refined
-   from the point fit's best model (the pixelated likelihood costs ~100 times more per call, so
-   its blind search starts from the point fit's result rather than from prior draws).
+   (``curling fit``'s short setting: run until converged, 50 tau with tau stable to 3 %, at
+   most S steps, the first 30 % discarded);
+2. ``time_delay + pixelated`` through :func:`curling.runs.fit` (the same fit as ``curling fit
+   --likelihood pixelated --likelihood time_delay --start search``), with a budget on the
+   search's Nelder-Mead iterations on the pixelated likelihood (``--pixel-search-iter``: it
+   costs ~50-100 ms a call) and a fixed step limit (``--pixel-steps``): it stops earlier only
+   if converged;
+3. with ``--free-omega-m``: the point fit with Omega_m free as well (uniform in 0.05-1, the
+   paper's prior; w fixed), the paper's second case, through the Python API.
 
-Writes OUT/macs0138 (the run directory and its fits), OUT/h0.json (the H0 posteriors next to the
+Writes OUT/macs0138 (the run directory and its fits; an interrupted fit resumes from its
+checkpoint), OUT/h0.json (the H0 posteriors, convergence verdicts and wall times next to the
 paper's numbers) and OUT/h0.png.
 """
 import argparse
@@ -31,20 +39,22 @@ import numpy as np
 
 from curling import cli
 from curling._files import atomic_write
-from curling.optimize import find_map
 from curling.results import Results
-from curling.runs import RunDir, build_model
+from curling.runs import RunDir, build_model, fit
 from curling.samplers.emcee import EmceeSampler
+from curling.search import search
 
 #: CURLING II, H0 in km/s/Mpc (median, +upper, -lower)
 PAPER = {"pixelated": (70.39, 0.82, 0.60), "lenstool point model": (69.91, 6.27, 5.50)}
 POINT = ["image_plane", "time_delay"]
 PIXEL = ["pixelated", "time_delay"]
+POINT_NAME, PIXEL_NAME, OM_NAME = ("time_delay + image_plane", "time_delay + pixelated",
+                                   "time_delay + image_plane, Omega_m free")
 SETTINGS = {
-    "quick": {"point": dict(nwalkers=16, nsteps=60, burn=20),
-              "pixel": dict(nwalkers=16, nsteps=4, burn=2, map_iter=20)},
-    "full": {"point": dict(nwalkers=32, nsteps=4000, burn=1500),
-             "pixel": dict(nwalkers=16, nsteps=60, burn=20, map_iter=100)},
+    "quick": {"point": dict(nwalkers=16, nsteps=60), "pixel": dict(nwalkers=16, nsteps=4),
+              "pixel_search_iter": 10},
+    "full": {"point": dict(nwalkers=32, nsteps=60000), "pixel": dict(nwalkers=16, nsteps=2200),
+             "pixel_search_iter": 300},
 }
 
 
@@ -54,28 +64,45 @@ def h0_summary(res):
     return float(med), float(hi - med), float(med - lo)
 
 
-def point_fit(run, s, seed):
-    """time_delay + image_plane through ``curling fit`` (blind MAP start)."""
-    argv = ["fit", run.path, "--quiet", "--start", "map", "--seed", str(seed),
-            "--nwalkers", str(s["nwalkers"]), "--nsteps", str(s["nsteps"]), "--burn", str(s["burn"])]
+def point_fit(run, s, seed, quiet):
+    """time_delay + image_plane through ``curling fit`` (blind start: the staged search)."""
+    argv = ["fit", run.path, "--start", "search", "--seed", str(seed),
+            "--nwalkers", str(s["nwalkers"]), "--nsteps", str(s["nsteps"])]
+    argv += ["--quiet"] if quiet else []
     for lk in POINT:
         argv += ["--likelihood", lk]
-    print("curling " + " ".join(argv))
+    print("curling " + " ".join(argv[:1] + ["OUT/macs0138"] + argv[2:]))
     if cli.main(argv) != 0:
         raise SystemExit("curling fit failed")
     return Results.load(os.path.join(run.fit_dir(POINT, "emcee"), "results.h5"))
 
 
-def pixel_fit(run, s, seed, point):
-    """time_delay + pixelated, walkers around a MAP refined from the point fit's best model."""
-    model, _ = build_model(run, PIXEL)
-    x0 = dict(zip(point.param_names, point.best_theta))
-    start = find_map(model, nstart=0, x0=[x0[n] for n in model.param_names], seed=seed,
-                     maxiter=s["map_iter"])
-    res = EmceeSampler(nwalkers=s["nwalkers"], nsteps=s["nsteps"], burn=s["burn"], seed=seed,
-                       start=start, init_scale=1e-3, progress=False).run(model)
-    out = run.fit_dir(PIXEL, "emcee")
+def pixel_fit(run, s, seed, search_iter, quiet):
+    """time_delay + pixelated through :func:`curling.runs.fit` (blind start: the staged search,
+    its Nelder-Mead on the pixelated likelihood limited to ``search_iter`` iterations per run)."""
+    opts = {"nwalkers": s["nwalkers"], "nsteps": s["nsteps"], "burn": None, "converge": True}
+    res, _ = fit(run, PIXEL, "emcee", opts, start="search", seed=seed, progress=not quiet,
+                 search_options={"target_maxiter": search_iter})
+    return res
+
+
+def free_omega_m_fit(run, s, seed, quiet):
+    """time_delay + image_plane with Omega_m free too (the paper's prior, 0.05-1; w fixed):
+    the staged search and emcee until converged, as ``curling fit`` but with these priors."""
+    mf = run.model_file()
+    base = mf.priors()
+    from curling.likelihoods.time_delay import TimeDelay
+    free = {**TimeDelay.fit_priors(base, mf), "cosmology.omega_m": base["cosmology.omega_m"]}
+    model, _ = build_model(run, POINT, mf, free=free)
+    pre, _ = build_model(run, "source_plane", mf,
+                         free={k: v for k, v in free.items() if k != "cosmology.h0"})
+    found = search(model, presearch=pre, seed=seed, out=None if quiet else print)
+    out = os.path.join(run.path, "fits", "image_plane+time_delay_omega_m-emcee")
     os.makedirs(out, exist_ok=True)
+    res = EmceeSampler(nwalkers=s["nwalkers"], nsteps=s["nsteps"], converge=True, seed=seed,
+                       start=found.walkers(s["nwalkers"], model, seed=seed),
+                       checkpoint=os.path.join(out, "checkpoint.h5"),
+                       progress=not quiet).run(model)
     res.save(os.path.join(out, "results.h5"))
     return res
 
@@ -84,27 +111,44 @@ def figure(path, fits, truth):
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
-    fig, ax = plt.subplots(1, 2, figsize=(10, 3.8))
-    colors = {"time_delay + image_plane": "C0", "time_delay + pixelated": "C3"}
+    fig, ax = plt.subplots(1, 2, figsize=(11, 3.9))
+    colors = {POINT_NAME: "C0", PIXEL_NAME: "C3", OM_NAME: "C2"}
     allh = np.concatenate([r["cosmology.h0"] for r in fits.values()])
-    bins = np.linspace(min(allh.min(), truth) - 0.2, max(allh.max(), truth) + 0.2, 80)
+    lo, hi = np.percentile(allh, [0.05, 99.95])
+    bins = np.linspace(min(lo, truth) - 0.2, max(hi, truth) + 0.2, 90)
     for name, res in fits.items():
         n, _ = np.histogram(res["cosmology.h0"], bins=bins)
         ax[0].stairs(n / n.max(), bins, lw=1.5, color=colors[name], label=name)
     ax[0].axvline(truth, color="k", ls="--", lw=1, label=f"input H0 = {truth:g}")
     ax[0].set_xlabel("H0 [km/s/Mpc]")
     ax[0].set_ylabel("posterior (peak = 1)")
-    ax[0].legend(fontsize=8)
-    rows = [(f"this run: {n}", h0_summary(r), colors[n]) for n, r in fits.items()]
+    ax[0].legend(fontsize=7)
+    rows = [(f"this run: {n}" + ("" if r.converged else " (unconverged)"), h0_summary(r),
+             colors[n]) for n, r in fits.items()]
     rows += [(f"CURLING II: {n}", v, "0.4") for n, v in PAPER.items()]
     for k, (label, (m, up, lo), c) in enumerate(rows):
         ax[1].errorbar([m], [k], xerr=[[lo], [up]], fmt="o", color=c, capsize=3)
     ax[1].axvline(truth, color="k", ls="--", lw=1)
-    ax[1].set_yticks(range(len(rows)), [r[0] for r in rows], fontsize=8)
+    ax[1].set_yticks(range(len(rows)), [r[0] for r in rows], fontsize=7)
     ax[1].set_xlabel("H0 [km/s/Mpc] (median, 16-84 %)")
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)
+
+
+def record(res, seconds, nwalkers):
+    """The table row of one fit: H0, the chain and its convergence verdict, the wall time."""
+    m, up, lo = h0_summary(res)
+    d = res.diagnostics
+    return {"h0": [m, up, lo], "seconds": seconds, "nwalkers": nwalkers,
+            "nsteps": d.get("stopped_at", res.settings.get("nsteps")),
+            "step_limit": res.settings.get("nsteps"), "burn": res.settings.get("burn"),
+            "sampler_seconds": res.settings.get("elapsed_s"), "ncall": res.settings.get("ncall"),
+            "tau": d.get("tau"), "n_tau": d.get("n_tau"),
+            "converged": res.converged, "verdict": res.verdict,
+            "acceptance": float(np.mean(res.acceptance_fraction))
+            if res.acceptance_fraction is not None else None,
+            "load_average": list(os.getloadavg())}
 
 
 def main(argv=None):
@@ -112,37 +156,57 @@ def main(argv=None):
     ap.add_argument("--quick", action="store_true", help="very short chains (a smoke run)")
     ap.add_argument("--out", default="time-delay-run", help="output directory")
     ap.add_argument("--seed", type=int, default=0, help="mock seed and sampler seed")
-    ap.add_argument("--skip-pixelated", action="store_true", help="the point fit only")
+    ap.add_argument("--point-walkers", type=int, help="walkers of the point fits (default 32)")
+    ap.add_argument("--point-steps", type=int,
+                    help="step limit of the point fits, which stop when converged (default 60000)")
+    ap.add_argument("--pixel-walkers", type=int, help="walkers of the pixelated fit (default 16)")
+    ap.add_argument("--pixel-steps", type=int,
+                    help="step limit of the pixelated fit (default 2200, ~45 min at ~75 ms a "
+                         "call); it stops earlier only if converged")
+    ap.add_argument("--pixel-search-iter", type=int,
+                    help="Nelder-Mead iterations of the search on the pixelated likelihood, per "
+                         "run (default 300)")
+    ap.add_argument("--skip-point", action="store_true", help="no time_delay + image_plane fit")
+    ap.add_argument("--skip-pixelated", action="store_true", help="no time_delay + pixelated fit")
+    ap.add_argument("--free-omega-m", action="store_true",
+                    help="also the point fit with Omega_m free (the paper's second case)")
+    ap.add_argument("--quiet", action="store_true", help="no progress lines")
     args = ap.parse_args(argv)
     s = SETTINGS["quick" if args.quick else "full"]
+    point = dict(s["point"], **{k: v for k, v in (("nwalkers", args.point_walkers),
+                                                  ("nsteps", args.point_steps)) if v})
+    pixel = dict(s["pixel"], **{k: v for k, v in (("nwalkers", args.pixel_walkers),
+                                                  ("nsteps", args.pixel_steps)) if v})
+    search_iter = args.pixel_search_iter or s["pixel_search_iter"]
     os.makedirs(args.out, exist_ok=True)
     d = os.path.join(args.out, "macs0138")
-    if not os.path.isfile(os.path.join(d, "truth.json")):
+    if not os.path.isfile(os.path.join(d, "model.json")):
         if cli.main(["simulate", "macs0138", "--out", d, "--seed", str(args.seed),
                      "--no-figure"]) != 0:
             raise SystemExit("curling simulate failed")
     run = RunDir(d)
-    fits, seconds = {}, {}
-    t0 = time.perf_counter()
-    fits["time_delay + image_plane"] = point_fit(run, s["point"], args.seed)
-    seconds["time_delay + image_plane"] = time.perf_counter() - t0
-    if not args.skip_pixelated:
+    fits, rows = {}, {}
+    jobs = [(POINT_NAME, not args.skip_point, point, lambda: point_fit(run, point, args.seed,
+                                                                        args.quiet)),
+            (PIXEL_NAME, not args.skip_pixelated, pixel,
+             lambda: pixel_fit(run, pixel, args.seed, search_iter, args.quiet)),
+            (OM_NAME, args.free_omega_m, point,
+             lambda: free_omega_m_fit(run, point, args.seed, args.quiet))]
+    for name, wanted, st, job in jobs:
+        if not wanted:
+            continue
         t0 = time.perf_counter()
-        fits["time_delay + pixelated"] = pixel_fit(run, s["pixel"], args.seed,
-                                                   fits["time_delay + image_plane"])
-        seconds["time_delay + pixelated"] = time.perf_counter() - t0
+        fits[name] = job()
+        rows[name] = record(fits[name], time.perf_counter() - t0, st["nwalkers"])
+    if not fits:
+        raise SystemExit("nothing to do: every fit was skipped")
     truth = float(run.truth["params"]["cosmology.h0"])  # for the comparison only
     table = {"input_h0": truth, "paper": {k: list(v) for k, v in PAPER.items()},
-             "setting": "quick" if args.quick else "full", "fits": {}}
-    for name, res in fits.items():
-        m, up, lo = h0_summary(res)
-        st = s["point"] if "image_plane" in name else s["pixel"]
-        table["fits"][name] = {"h0": [m, up, lo], "seconds": seconds[name],
-                               "nwalkers": st["nwalkers"], "nsteps": st["nsteps"],
-                               "burn": st["burn"],
-                               "acceptance": float(np.mean(res.acceptance_fraction))
-                               if res.acceptance_fraction is not None else None}
-        print(f"{name}: H0 = {m:.2f} +{up:.2f} -{lo:.2f} km/s/Mpc ({seconds[name]:.0f} s)")
+             "setting": "quick" if args.quick else "full", "fits": rows}
+    for name, r in rows.items():
+        m, up, lo = r["h0"]
+        print(f"{name}: H0 = {m:.2f} +{up:.2f} -{lo:.2f} km/s/Mpc; {r['nwalkers']} walkers x "
+              f"{r['nsteps']} steps, {r['verdict']} ({r['seconds']:.0f} s)")
     for k, (m, up, lo) in PAPER.items():
         print(f"CURLING II, {k}: H0 = {m:.2f} +{up:.2f} -{lo:.2f}")
     with atomic_write(os.path.join(args.out, "h0.json")) as tmp:

@@ -406,21 +406,31 @@ def test_macs0138_h0_recovered_blind_start(macs0138):
 
 @pytest.mark.slow
 def test_time_delay_experiment_example_quick(tmp_path):
-    """examples/time_delay_experiment.py --quick runs as written (simulate, curling fit, the
-    pixelated fit, the table and the figure)."""
+    """examples/time_delay_experiment.py --quick --free-omega-m runs as written (simulate,
+    curling fit, the pixelated fit, the fit with Omega_m free, the table and the figure) and
+    reports its short chains unconverged."""
     import importlib.util
     import json
     from pathlib import Path
+
+    from curling.results import Results
     path = Path(__file__).resolve().parents[1] / "examples" / "time_delay_experiment.py"
     spec = importlib.util.spec_from_file_location("time_delay_experiment", path)
     mod = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(mod)
-    table = mod.main(["--quick", "--out", str(tmp_path)])
-    assert set(table["fits"]) == {"time_delay + image_plane", "time_delay + pixelated"}
+    table = mod.main(["--quick", "--free-omega-m", "--quiet", "--out", str(tmp_path)])
+    assert set(table["fits"]) == {"time_delay + image_plane", "time_delay + pixelated",
+                                  "time_delay + image_plane, Omega_m free"}
     assert json.loads((tmp_path / "h0.json").read_text())["input_h0"] == pytest.approx(70.0)
     assert (tmp_path / "h0.png").stat().st_size > 0
     for v in table["fits"].values():
         assert 40.0 <= v["h0"][0] <= 100.0
+        # a 60-step (or 4-step) chain is reported unconverged, with its length in tau
+        assert v["converged"] is False and v["verdict"].startswith("unconverged")
+        assert v["nsteps"] == v["step_limit"] and v["ncall"] >= v["nwalkers"] * v["nsteps"]
+    om = Results.load(tmp_path / "macs0138" / "fits" / "image_plane+time_delay_omega_m-emcee"
+                      / "results.h5")
+    assert "cosmology.omega_m" in om.param_names and "cosmology.w" not in om.param_names
 
 
 def test_write_par_refuses_a_free_h0(lens, tmp_path):
