@@ -28,7 +28,7 @@ Nelder-Mead on the fit's own, walkers drawn from the local curvature; no truth i
 
 Writes OUT/macs0138 (the run directory and its fits; an interrupted fit resumes from its
 checkpoint), OUT/h0.json (the H0 posteriors, convergence verdicts and wall times next to the
-paper's numbers) and OUT/h0.png.
+paper's numbers), OUT/h0.png and OUT/corner.png (the point and pixelated posteriors overlaid).
 """
 import argparse
 import json
@@ -53,8 +53,8 @@ POINT_NAME, PIXEL_NAME, OM_NAME = ("time_delay + image_plane", "time_delay + pix
 SETTINGS = {
     "quick": {"point": dict(nwalkers=16, nsteps=60), "pixel": dict(nwalkers=16, nsteps=4),
               "pixel_search_iter": 10},
-    "full": {"point": dict(nwalkers=32, nsteps=60000), "pixel": dict(nwalkers=16, nsteps=2200),
-             "pixel_search_iter": 300},
+    "full": {"point": dict(nwalkers=32, nsteps=60000), "pixel": dict(nwalkers=16, nsteps=1500),
+             "pixel_search_iter": 1500},
 }
 
 
@@ -64,8 +64,28 @@ def h0_summary(res):
     return float(med), float(hi - med), float(med - lo)
 
 
+def finished(directory, s):
+    """The Results of a finished fit in ``directory`` with the walkers and step limit of ``s``
+    and its wall time (``fit.json``), or None (then the fit runs, or resumes from its
+    checkpoint)."""
+    path = os.path.join(directory, "results.h5")
+    if not os.path.isfile(path):
+        return None
+    res = Results.load(path)
+    if (res.settings.get("nwalkers"), res.settings.get("nsteps")) != (s["nwalkers"], s["nsteps"]):
+        return None
+    with open(os.path.join(directory, "fit.json")) as fh:
+        seconds = json.load(fh).get("seconds")
+    print(f"{directory}: finished, read back ({s['nwalkers']} walkers, at most {s['nsteps']} "
+          f"steps)")
+    return res, seconds
+
+
 def point_fit(run, s, seed, quiet):
     """time_delay + image_plane through ``curling fit`` (blind start: the staged search)."""
+    done = finished(run.fit_dir(POINT, "emcee"), s)
+    if done:
+        return done
     argv = ["fit", run.path, "--start", "search", "--seed", str(seed),
             "--nwalkers", str(s["nwalkers"]), "--nsteps", str(s["nsteps"])]
     argv += ["--quiet"] if quiet else []
@@ -74,16 +94,19 @@ def point_fit(run, s, seed, quiet):
     print("curling " + " ".join(argv[:1] + ["OUT/macs0138"] + argv[2:]))
     if cli.main(argv) != 0:
         raise SystemExit("curling fit failed")
-    return Results.load(os.path.join(run.fit_dir(POINT, "emcee"), "results.h5"))
+    return finished(run.fit_dir(POINT, "emcee"), s)
 
 
 def pixel_fit(run, s, seed, search_iter, quiet):
     """time_delay + pixelated through :func:`curling.runs.fit` (blind start: the staged search,
     its Nelder-Mead on the pixelated likelihood limited to ``search_iter`` iterations per run)."""
+    done = finished(run.fit_dir(PIXEL, "emcee"), s)
+    if done:
+        return done
     opts = {"nwalkers": s["nwalkers"], "nsteps": s["nsteps"], "burn": None, "converge": True}
-    res, _ = fit(run, PIXEL, "emcee", opts, start="search", seed=seed, progress=not quiet,
-                 search_options={"target_maxiter": search_iter})
-    return res
+    fit(run, PIXEL, "emcee", opts, start="search", seed=seed, progress=not quiet,
+        search_options={"target_maxiter": search_iter})
+    return finished(run.fit_dir(PIXEL, "emcee"), s)
 
 
 def free_omega_m_fit(run, s, seed, quiet):
@@ -93,18 +116,27 @@ def free_omega_m_fit(run, s, seed, quiet):
     base = mf.priors()
     from curling.likelihoods.time_delay import TimeDelay
     free = {**TimeDelay.fit_priors(base, mf), "cosmology.omega_m": base["cosmology.omega_m"]}
+    out = os.path.join(run.path, "fits", "image_plane+time_delay_omega_m-emcee")
+    done = finished(out, s)
+    if done:
+        return done
+    t0 = time.perf_counter()
     model, _ = build_model(run, POINT, mf, free=free)
     pre, _ = build_model(run, "source_plane", mf,
                          free={k: v for k, v in free.items() if k != "cosmology.h0"})
     found = search(model, presearch=pre, seed=seed, out=None if quiet else print)
-    out = os.path.join(run.path, "fits", "image_plane+time_delay_omega_m-emcee")
     os.makedirs(out, exist_ok=True)
     res = EmceeSampler(nwalkers=s["nwalkers"], nsteps=s["nsteps"], converge=True, seed=seed,
                        start=found.walkers(s["nwalkers"], model, seed=seed),
                        checkpoint=os.path.join(out, "checkpoint.h5"),
                        progress=not quiet).run(model)
     res.save(os.path.join(out, "results.h5"))
-    return res
+    with atomic_write(os.path.join(out, "fit.json")) as tmp:
+        with open(tmp, "w") as fh:
+            json.dump({"likelihood": POINT, "free": list(free), "start": "search", "seed": seed,
+                       "seconds": time.perf_counter() - t0, "search_seconds": found.seconds,
+                       "search_ncall": found.ncall}, fh, indent=1)
+    return finished(out, s)
 
 
 def figure(path, fits, truth):
@@ -137,7 +169,9 @@ def figure(path, fits, truth):
 
 
 def record(res, seconds, nwalkers):
-    """The table row of one fit: H0, the chain and its convergence verdict, the wall time."""
+    """The table row of one fit: H0, the chain and its convergence verdict, the wall time of
+    its last run (search and sampler; ``fit.json``) and the sampler's (``elapsed_s``: the last
+    segment of a resumed chain)."""
     m, up, lo = h0_summary(res)
     d = res.diagnostics
     return {"h0": [m, up, lo], "seconds": seconds, "nwalkers": nwalkers,
@@ -161,11 +195,11 @@ def main(argv=None):
                     help="step limit of the point fits, which stop when converged (default 60000)")
     ap.add_argument("--pixel-walkers", type=int, help="walkers of the pixelated fit (default 16)")
     ap.add_argument("--pixel-steps", type=int,
-                    help="step limit of the pixelated fit (default 2200, ~45 min at ~75 ms a "
-                         "call); it stops earlier only if converged")
+                    help="step limit of the pixelated fit (default 1500: with the search ~45 "
+                         "min at ~90 ms a call); it stops earlier only if converged")
     ap.add_argument("--pixel-search-iter", type=int,
                     help="Nelder-Mead iterations of the search on the pixelated likelihood, per "
-                         "run (default 300)")
+                         "run (default 1500)")
     ap.add_argument("--skip-point", action="store_true", help="no time_delay + image_plane fit")
     ap.add_argument("--skip-pixelated", action="store_true", help="no time_delay + pixelated fit")
     ap.add_argument("--free-omega-m", action="store_true",
@@ -195,9 +229,8 @@ def main(argv=None):
     for name, wanted, st, job in jobs:
         if not wanted:
             continue
-        t0 = time.perf_counter()
-        fits[name] = job()
-        rows[name] = record(fits[name], time.perf_counter() - t0, st["nwalkers"])
+        fits[name], seconds = job()
+        rows[name] = record(fits[name], seconds, st["nwalkers"])
     if not fits:
         raise SystemExit("nothing to do: every fit was skipped")
     truth = float(run.truth["params"]["cosmology.h0"])  # for the comparison only
@@ -214,6 +247,12 @@ def main(argv=None):
             json.dump(table, fh, indent=1)
     figure(os.path.join(args.out, "h0.png"), fits, truth)
     print(f"wrote {args.out}/h0.json and {args.out}/h0.png")
+    if POINT_NAME in fits and PIXEL_NAME in fits:
+        from curling.corner_plots import corner_compare
+        corner_compare(fits[POINT_NAME], fits[PIXEL_NAME], labels=(POINT_NAME, PIXEL_NAME),
+                       truths=run.truth["params"], params=fits[POINT_NAME].param_names,
+                       path=os.path.join(args.out, "corner.png"))
+        print(f"wrote {args.out}/corner.png")
     return table
 
 
