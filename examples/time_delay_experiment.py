@@ -204,6 +204,9 @@ def main(argv=None):
     ap.add_argument("--skip-pixelated", action="store_true", help="no time_delay + pixelated fit")
     ap.add_argument("--free-omega-m", action="store_true",
                     help="also the point fit with Omega_m free (the paper's second case)")
+    ap.add_argument("--omega-m-steps", type=int,
+                    help="step limit of the fit with Omega_m free (default: that of the point "
+                         "fit), which stops when converged")
     ap.add_argument("--quiet", action="store_true", help="no progress lines")
     args = ap.parse_args(argv)
     s = SETTINGS["quick" if args.quick else "full"]
@@ -211,6 +214,7 @@ def main(argv=None):
                                                   ("nsteps", args.point_steps)) if v})
     pixel = dict(s["pixel"], **{k: v for k, v in (("nwalkers", args.pixel_walkers),
                                                   ("nsteps", args.pixel_steps)) if v})
+    free_om = dict(point, **({"nsteps": args.omega_m_steps} if args.omega_m_steps else {}))
     search_iter = args.pixel_search_iter or s["pixel_search_iter"]
     os.makedirs(args.out, exist_ok=True)
     d = os.path.join(args.out, "macs0138")
@@ -224,8 +228,8 @@ def main(argv=None):
                                                                         args.quiet)),
             (PIXEL_NAME, not args.skip_pixelated, pixel,
              lambda: pixel_fit(run, pixel, args.seed, search_iter, args.quiet)),
-            (OM_NAME, args.free_omega_m, point,
-             lambda: free_omega_m_fit(run, point, args.seed, args.quiet))]
+            (OM_NAME, args.free_omega_m, free_om,
+             lambda: free_omega_m_fit(run, free_om, args.seed, args.quiet))]
     for name, wanted, st, job in jobs:
         if not wanted:
             continue
