@@ -50,6 +50,9 @@ POINT = ["image_plane", "time_delay"]
 PIXEL = ["pixelated", "time_delay"]
 POINT_NAME, PIXEL_NAME, OM_NAME = ("time_delay + image_plane", "time_delay + pixelated",
                                    "time_delay + image_plane, Omega_m free")
+#: steps between the convergence checks of the fit with Omega_m free (each check estimates tau
+#: on the whole chain: at tau ~ 700 steps, checks every 100 steps would double the run)
+CHECK_EVERY_OMEGA_M = 500
 SETTINGS = {
     "quick": {"point": dict(nwalkers=16, nsteps=60), "pixel": dict(nwalkers=16, nsteps=4),
               "pixel_search_iter": 10},
@@ -111,7 +114,8 @@ def pixel_fit(run, s, seed, search_iter, quiet):
 
 def free_omega_m_fit(run, s, seed, quiet):
     """time_delay + image_plane with Omega_m free too (the paper's prior, 0.05-1; w fixed):
-    the staged search and emcee until converged, as ``curling fit`` but with these priors."""
+    the staged search and emcee until converged, as ``curling fit`` but with these priors (and
+    a convergence check every :data:`CHECK_EVERY_OMEGA_M` steps)."""
     mf = run.model_file()
     base = mf.priors()
     from curling.likelihoods.time_delay import TimeDelay
@@ -127,6 +131,7 @@ def free_omega_m_fit(run, s, seed, quiet):
     found = search(model, presearch=pre, seed=seed, out=None if quiet else print)
     os.makedirs(out, exist_ok=True)
     res = EmceeSampler(nwalkers=s["nwalkers"], nsteps=s["nsteps"], converge=True, seed=seed,
+                       check_every=CHECK_EVERY_OMEGA_M,
                        start=found.walkers(s["nwalkers"], model, seed=seed),
                        checkpoint=os.path.join(out, "checkpoint.h5"),
                        progress=not quiet).run(model)
