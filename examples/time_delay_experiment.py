@@ -219,7 +219,9 @@ def main(argv=None):
                                                   ("nsteps", args.point_steps)) if v})
     pixel = dict(s["pixel"], **{k: v for k, v in (("nwalkers", args.pixel_walkers),
                                                   ("nsteps", args.pixel_steps)) if v})
-    free_om = dict(point, **({"nsteps": args.omega_m_steps} if args.omega_m_steps else {}))
+    # 9 parameters with Omega_m: emcee needs at least 18 walkers
+    free_om = dict(point, nwalkers=max(point["nwalkers"], 18),
+                   **({"nsteps": args.omega_m_steps} if args.omega_m_steps else {}))
     search_iter = args.pixel_search_iter or s["pixel_search_iter"]
     os.makedirs(args.out, exist_ok=True)
     d = os.path.join(args.out, "macs0138")
