@@ -3,7 +3,7 @@ and the verdict (converged or not, and why) that :class:`curling.results.Results
 
 The criterion (docs/sampling.md): the chain after burn-in is at least 50 times the longest
 integrated autocorrelation time tau (Sokal's windowed estimator as in emcee, Foreman-Mackey et
-al. 2013), tau changed by less than a few per cent between two checks, and no walker is stuck
+al. 2013; :func:`integrated_time`), tau changed by less than a few per cent between two checks, and no walker is stuck
 (acceptance near zero while the others move).
 """
 from __future__ import annotations
@@ -16,7 +16,8 @@ import numpy as np
 
 from ._stack import user_stacklevel
 
-__all__ = ["ConvergenceWarning", "convergence_diagnostics", "convergence_verdict"]
+__all__ = ["ConvergenceWarning", "convergence_diagnostics", "convergence_verdict",
+           "integrated_time"]
 
 
 class ConvergenceWarning(UserWarning):
@@ -24,22 +25,83 @@ class ConvergenceWarning(UserWarning):
     tau), tau still changing, or stuck walkers."""
 
 
+def integrated_time(chain: Any, c: float = 5.0, max_rows: int | None = None) -> np.ndarray:
+    """The integrated autocorrelation time tau of each parameter of an ensemble chain (steps).
+
+    The estimator of ``emcee.autocorr.integrated_time(chain, c=c, tol=0)`` (Sokal's adaptive
+    window, the autocorrelation function averaged over the walkers; Goodman & Weare 2010,
+    Foreman-Mackey et al. 2013), computed with one batched real FFT per block of columns
+    instead of one FFT per walker and parameter.
+
+    Parameters
+    ----------
+    chain : array (nsteps, nwalkers, ndim)
+        The chain, in the parameters' units.
+    c : float
+        Sokal's window constant: the window is the smallest M with M >= c tau(M) (default 5).
+    max_rows : int, optional
+        When the chain is longer, every k-th step is used (k = ceil(nsteps / max_rows)) and
+        the thinned chain's tau is multiplied by k: an estimate for the chain's convergence
+        checks, whose cost then no longer grows with the chain (accurate to about k steps, so
+        for tau much larger than k). None (default) uses every step.
+
+    Returns
+    -------
+    ndarray (ndim,)
+        tau in steps of the given chain; NaN for a parameter that never changes.
+    """
+    x = np.asarray(chain, dtype=float)
+    if x.ndim != 3:
+        raise ValueError(f"integrated_time: chain must be (nsteps, nwalkers, ndim), got shape "
+                         f"{x.shape}")
+    k = 1
+    if max_rows is not None:
+        if isinstance(max_rows, bool) or not isinstance(max_rows, (int, np.integer)) or \
+                max_rows < 2:
+            raise ValueError(f"integrated_time: max_rows must be an int >= 2 or None, got "
+                             f"{max_rows!r}")
+        k = max(1, -(-x.shape[0] // int(max_rows)))
+        # the last steps kept, so that the thinned chain ends where the chain ends
+        x = x[(x.shape[0] - 1) % k::k]
+    n_t, n_w, n_d = x.shape
+    nfft = 2 * (1 << max(int(n_t - 1).bit_length(), 0))
+    f = np.zeros((n_t, n_d))
+    cols = max(1, int(2 ** 22 // max(nfft, 1)))      # ~64 MB of complex spectrum per block
+    flat = x.reshape(n_t, n_w * n_d)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        for j0 in range(0, n_w * n_d, cols):
+            y = flat[:, j0:j0 + cols]
+            y = y - y.mean(axis=0)
+            spec = np.fft.rfft(y, n=nfft, axis=0)
+            acf = np.fft.irfft(spec.real ** 2 + spec.imag ** 2, n=nfft, axis=0)[:n_t]
+            acf /= acf[0]
+            idx = np.arange(j0, j0 + y.shape[1]) % n_d
+            np.add.at(f.T, idx, acf.T)
+    f /= n_w
+    taus = 2.0 * np.cumsum(f, axis=0) - 1.0
+    out = np.empty(n_d)
+    for d in range(n_d):
+        m = np.arange(n_t) < c * taus[:, d]
+        w = int(np.argmin(m)) if np.any(m) else n_t - 1
+        out[d] = taus[w, d]
+    return out * k
+
+
 def convergence_diagnostics(chain: np.ndarray, accepted: Any, nsteps_total: int,
-                            warn: bool = True) -> dict[str, Any]:
+                            warn: bool = True, max_rows: int | None = None) -> dict[str, Any]:
     """The emcee diagnostics of a post-burn chain of shape (nsteps, nwalkers, ndim).
 
-    ``tau`` from ``emcee.autocorr.integrated_time(chain, tol=0)`` (in steps), ``ess =
-    nsteps * nwalkers / tau``, ``n_tau = nsteps / max(tau)``; a :class:`ConvergenceWarning`
-    when the chain is shorter than 50 tau.
+    ``tau`` from :func:`integrated_time` (emcee's estimator, in steps; on the chain thinned to
+    ``max_rows`` steps when given), ``ess = nsteps * nwalkers / tau``, ``n_tau = nsteps /
+    max(tau)``; a :class:`ConvergenceWarning` when the chain is shorter than 50 tau.
     """
-    import emcee
     nsteps, nwalkers, ndim = chain.shape
     out = {"acceptance_fraction": (np.asarray(accepted, float) / max(nsteps_total, 1)).tolist()}
     if nsteps < 2:
         out.update(tau=[math.nan] * ndim, ess=[float(nwalkers * nsteps)] * ndim, n_tau=0.0)
         return out
-    tau = np.asarray(emcee.autocorr.integrated_time(chain, tol=0), dtype=float)
-    tau = np.maximum(tau, 1.0)
+    with np.errstate(invalid="ignore"):
+        tau = np.maximum(integrated_time(chain, max_rows=max_rows), 1.0)
     n_tau = nsteps / float(np.max(tau))
     if warn and n_tau < 50:
         warnings.warn(f"the chain after burn-in is {nsteps} steps, only {n_tau:.1f} times the "
@@ -51,7 +113,8 @@ def convergence_diagnostics(chain: np.ndarray, accepted: Any, nsteps_total: int,
 
 
 def convergence_verdict(chain: np.ndarray, previous_tau: Any = None, tau_factor: float = 50.0,
-                        tau_rtol: float = 0.03, stuck_fraction: float = 0.2) -> dict[str, Any]:
+                        tau_rtol: float = 0.03, stuck_fraction: float = 0.2,
+                        max_rows: int | None = None) -> dict[str, Any]:
     """The convergence verdict of a post-burn MCMC chain of shape (nsteps, nwalkers, ndim).
 
     Converged when (1) the chain is at least ``tau_factor`` times the longest integrated
@@ -73,6 +136,9 @@ def convergence_verdict(chain: np.ndarray, previous_tau: Any = None, tau_factor:
         Largest relative change of tau allowed (default 0.03).
     stuck_fraction : float
         A walker is stuck below this fraction of the median acceptance (default 0.2).
+    max_rows : int, optional
+        tau on the chain thinned to at most this many steps (:func:`integrated_time`; the
+        estimator of emcee's convergence checks); None uses every step.
 
     Returns
     -------
@@ -82,7 +148,6 @@ def convergence_verdict(chain: np.ndarray, previous_tau: Any = None, tau_factor:
         ``tau_change`` (largest relative change, NaN without ``previous_tau``),
         ``stuck_walkers`` (indices), ``walker_acceptance`` (per walker, over ``chain``).
     """
-    import emcee
     chain = np.asarray(chain, dtype=float)
     if chain.ndim != 3:
         raise ValueError(f"convergence_verdict: chain must be (nsteps, nwalkers, ndim), got "
@@ -98,9 +163,9 @@ def convergence_verdict(chain: np.ndarray, previous_tau: Any = None, tau_factor:
     if nsteps < 2:
         tau = np.full(ndim, np.inf)
     else:
-        with warnings.catch_warnings():
+        with warnings.catch_warnings(), np.errstate(invalid="ignore"):
             warnings.simplefilter("ignore")
-            tau = np.maximum(np.asarray(emcee.autocorr.integrated_time(chain, tol=0), float), 1.0)
+            tau = np.maximum(integrated_time(chain, max_rows=max_rows), 1.0)
     tau = np.where(np.isfinite(tau), tau, np.inf)        # a constant parameter: no estimate
     n_tau = nsteps / float(np.max(tau))
     if previous_tau is None:

@@ -28,6 +28,7 @@ from .._files import atomic_write, remove_stale_temporaries
 from .._stack import user_stacklevel
 from .._validate import check_model, model_fingerprint, positive_int, resolve_seed
 from .._version import __version__
+from ..convergence import integrated_time
 from ..results import ConvergenceWarning, Results, convergence_diagnostics, convergence_verdict
 from .base import MapPool, Sampler
 
@@ -36,6 +37,10 @@ __all__ = ["EmceeSampler", "read_checkpoint", "CHECKPOINT_FORMAT_VERSION"]
 CHECKPOINT_FORMAT = "curling.emcee-checkpoint"
 CHECKPOINT_FORMAT_VERSION = 1
 _OWNER = "EmceeSampler"
+#: a convergence check is due when the chain grew by this fraction since the last one
+CHECK_GROWTH = 0.05
+#: the convergence checks estimate tau on the chain thinned to at most this many steps
+TAU_ROWS = 4096
 
 
 class EmceeSampler(Sampler):
@@ -85,8 +90,9 @@ class EmceeSampler(Sampler):
     checkpoint : str or path, optional
         HDF5 checkpoint file, rewritten atomically every ``checkpoint_every`` steps, on
         interruption and at the end.
-    checkpoint_every : int
-        Steps between checkpoints (default 100).
+    checkpoint_every : int, optional
+        Steps between checkpoints; None (default): every 100 steps, and at least 10 % of the
+        chain apart (a write rewrites the whole chain; a kill loses at most a tenth of it).
     resume : bool
         Continue from ``checkpoint`` when it exists (default True); False starts afresh and
         overwrites it. A checkpoint of another model or other settings is refused.
@@ -113,7 +119,7 @@ class EmceeSampler(Sampler):
     takes_start = True
 
     def __init__(self, *, nwalkers=None, nsteps=2000, burn=None, thin=1, seed=None, start=None,
-                 init_scale=1e-3, moves=None, pool=None, checkpoint=None, checkpoint_every=100,
+                 init_scale=1e-3, moves=None, pool=None, checkpoint=None, checkpoint_every=None,
                  resume=True, progress=None, callback=None, converge=False, check_every=100,
                  tau_factor=50.0, tau_rtol=0.03):
         self.nwalkers = positive_int("nwalkers", nwalkers, _OWNER, 2, allow_none=True)
@@ -136,7 +142,12 @@ class EmceeSampler(Sampler):
         self.moves = moves
         self.pool = pool
         self.checkpoint = None if checkpoint is None else os.fspath(checkpoint)
-        self.checkpoint_every = positive_int("checkpoint_every", checkpoint_every, _OWNER, 1)
+        self.checkpoint_every = positive_int("checkpoint_every", checkpoint_every, _OWNER, 1,
+                                             allow_none=True)
+        # None: every 100 steps while the chain is short, then each time it grew by 10 % (a
+        # write rewrites the whole chain, so a long chain's writes stay a small part of the run)
+        self._ck_every, self._ck_growth = ((100, 0.1) if self.checkpoint_every is None else
+                                           (self.checkpoint_every, 0.0))
         if not isinstance(resume, bool):
             raise TypeError(f"{_OWNER}: resume must be True or False, got {resume!r}")
         self.resume = resume
@@ -214,9 +225,7 @@ class EmceeSampler(Sampler):
                                         pool=None if self.pool is None else MapPool(mapper),
                                         vectorize=vf is not None)
         nsteps = self.nsteps
-        chain = np.empty((nsteps, nwalkers, ndim))
-        lps = np.empty((nsteps, nwalkers))
-        lls = np.empty((nsteps, nwalkers))
+        store = _Store(nsteps, nwalkers, ndim)
         ncall = 0
         if chk is None:
             p0, lp0, ll0 = self._initial(model, names, ndim, nwalkers, seed, mapper, f)
@@ -228,14 +237,15 @@ class EmceeSampler(Sampler):
         else:
             p0, lp0, ll0 = chk["initial"]
             it0 = min(chk["iteration"], nsteps)
-            chain[:it0], lps[:it0], lls[:it0] = (chk["chain"][:it0], chk["log_prob"][:it0],
-                                                 chk["log_likelihood"][:it0])
+            store.ensure(it0)
+            store.chain[:it0], store.lps[:it0], store.lls[:it0] = (
+                chk["chain"][:it0], chk["log_prob"][:it0], chk["log_likelihood"][:it0])
             accepted = chk["accepted"].copy()
             rs = chk["random_state"]
             # calls of all the earlier segments (checkpoints of older versions lack the count:
             # one call per walker and step then, plus the initial positions)
             ncall = chk["ncall"] if chk["ncall"] is not None else (it0 + 1) * nwalkers
-            last = ((chain[it0 - 1], lps[it0 - 1], lls[it0 - 1]) if it0 > 0
+            last = ((store.chain[it0 - 1], store.lps[it0 - 1], store.lls[it0 - 1]) if it0 > 0
                     else (p0, lp0, ll0))
             if chk["iteration"] > nsteps:
                 warnings.warn(f"{_OWNER}: the checkpoint has {chk['iteration']} steps, more "
@@ -244,8 +254,9 @@ class EmceeSampler(Sampler):
         def save(it):
             if self.checkpoint is None:
                 return
-            _write_checkpoint(self.checkpoint, fp, chain_settings, it, chain[:it], lps[:it],
-                              lls[:it], accepted, (p0, lp0, ll0), state_rs[0], ncall)
+            _write_checkpoint(self.checkpoint, fp, chain_settings, it, store.chain[:it],
+                              store.lps[:it], store.lls[:it], accepted, (p0, lp0, ll0),
+                              state_rs[0], ncall)
 
         state_rs = [rs]
         t0 = time.perf_counter()
@@ -255,7 +266,7 @@ class EmceeSampler(Sampler):
         if show is None:
             show = sys.stderr.isatty()
         checks = _Checks(self)
-        stop = checks.replay(chain, it0) if (self.converge and chk is not None) else False
+        stop = checks.replay(store.chain, it0) if (self.converge and chk is not None) else False
         pbar = None
         if it0 < nsteps and not stop:
             from tqdm.auto import tqdm
@@ -270,22 +281,24 @@ class EmceeSampler(Sampler):
                     written = 0
                 for st in sampler.sample(state, iterations=nsteps - it0, store=False,
                                          skip_initial_state_check=True):
-                    chain[it] = st.coords
-                    lps[it] = st.log_prob
-                    lls[it] = np.reshape(st.blobs, (nwalkers,))
-                    accepted += np.any(chain[it] != prev, axis=1)
-                    prev = chain[it]
+                    if it >= store.size:
+                        store.ensure(it + 1)
+                    store.chain[it] = st.coords
+                    store.lps[it] = st.log_prob
+                    store.lls[it] = np.reshape(st.blobs, (nwalkers,))
+                    accepted += np.any(store.chain[it] != prev, axis=1)
+                    prev = store.chain[it]
                     state_rs[0] = st.random_state
                     it += 1
                     ncall += nwalkers
                     pbar.update(1)
-                    if it % self.checkpoint_every == 0 and it < nsteps:
+                    if it < nsteps and _due(it, written, self._ck_every, self._ck_growth):
                         save(it)
                         written = it
                     if self.callback is not None:
                         self.callback(it, st)
-                    if self.converge and it % self.check_every == 0:
-                        if checks.check(chain, it):
+                    if self.converge and checks.due(it):
+                        if checks.check(store.chain, it):
                             break
                         pbar.set_postfix_str(checks.postfix(), refresh=False)
             except BaseException:
@@ -298,14 +311,17 @@ class EmceeSampler(Sampler):
         elapsed = time.perf_counter() - t0
 
         n_done = it
-        chain, lps, lls = chain[:n_done], lps[:n_done], lls[:n_done]
+        chain, lps, lls = store.chain[:n_done], store.lps[:n_done], store.lls[:n_done]
+        del store
         burn = self._burn_at(n_done)
         post = chain[burn:]
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", category=RuntimeWarning)
-            diag = convergence_diagnostics(post, accepted, n_done, warn=False)
+            diag = convergence_diagnostics(post, accepted, n_done, warn=False,
+                                           max_rows=TAU_ROWS)
         prev_tau = checks.previous_tau(chain, n_done)
-        diag.update(convergence_verdict(post, prev_tau, self.tau_factor, self.tau_rtol))
+        diag.update(convergence_verdict(post, prev_tau, self.tau_factor, self.tau_rtol,
+                                        max_rows=TAU_ROWS))
         diag["checks"] = checks.history
         diag["stopped_at"] = n_done
         if not diag["converged"]:
@@ -440,6 +456,40 @@ class EmceeSampler(Sampler):
         return p, lp, ll
 
 
+class _Store:
+    """The chain, log_prob and log_likelihood arrays of a run, grown by doubling up to the step
+    limit (a large limit costs no memory until the chain is long)."""
+
+    def __init__(self, nsteps, nwalkers, ndim):
+        self.nsteps, self.nwalkers, self.ndim = nsteps, nwalkers, ndim
+        self.size = 0
+        self.chain = np.empty((0, nwalkers, ndim))
+        self.lps = np.empty((0, nwalkers))
+        self.lls = np.empty((0, nwalkers))
+        self.ensure(min(nsteps, 1024))
+
+    def ensure(self, n):
+        if n <= self.size:
+            return
+        size = min(self.nsteps, max(n, 2 * self.size, 1024))
+        for name in ("chain", "lps", "lls"):
+            old = getattr(self, name)
+            new = np.empty((size,) + old.shape[1:])
+            new[:self.size] = old[:self.size]
+            setattr(self, name, new)
+        self.size = size
+
+
+def _due(it, last, every, growth):
+    """Whether step ``it`` is a multiple of ``every`` at least ``every`` steps and a fraction
+    ``growth`` of the chain after the ``last`` one (a schedule that depends on the step only)."""
+    if it % every:
+        return False
+    if last is None or last <= 0:
+        return True
+    return it - last >= every and it >= last * (1.0 + growth)
+
+
 class _BatchCall:
     """emcee's vectorised log-probability: all walkers in one ``model.log_prob_batch`` call,
     rows ``(log_prob, log_likelihood)`` (the log-likelihood is the blob)."""
@@ -471,12 +521,20 @@ class _Checks:
         self.s = sampler
         self.history = []       # [{"step", "tau_max", "n_tau", "stable"}]
         self.prev = None
+        self.last = None        # the step of the last check
 
     def _tau(self, chain, it):
         b = self.s._burn_at(it)
         return _tau(chain[b:it])
 
+    def due(self, it):
+        """Whether a check is due at step ``it``: a multiple of ``check_every``, and the chain
+        grew by at least CHECK_GROWTH since the last check (each check then costs a bounded
+        fraction of the run)."""
+        return _due(it, self.last, self.s.check_every, CHECK_GROWTH)
+
     def check(self, chain, it):
+        self.last = it
         tau = self._tau(chain, it)
         b = self.s._burn_at(it)
         n_tau = (it - b) / float(np.max(tau))
@@ -490,6 +548,8 @@ class _Checks:
     def replay(self, chain, it0):
         done = False
         for it in range(self.s.check_every, it0 + 1, self.s.check_every):
+            if not self.due(it):
+                continue
             done = self.check(chain, it)
             if done:
                 break
@@ -497,7 +557,8 @@ class _Checks:
 
     def previous_tau(self, chain, n):
         """tau at the check before ``n`` steps (None when there is none)."""
-        k = (n - 1) // self.s.check_every * self.s.check_every
+        done = [h["step"] for h in self.history if h["step"] < n]
+        k = done[-1] if done else (n - 1) // self.s.check_every * self.s.check_every
         if k <= 0:
             k = n // 2
         if k < 4:
@@ -512,12 +573,11 @@ class _Checks:
 
 
 def _tau(chain):
-    import emcee
+    """tau (steps) of a chain for the convergence checks and the verdict: the chain thinned
+    to at most TAU_ROWS steps (:func:`curling.convergence.integrated_time`)."""
     if chain.shape[0] < 2:
         return np.full(chain.shape[2], np.inf)
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")
-        return np.maximum(np.asarray(emcee.autocorr.integrated_time(chain, tol=0), float), 1.0)
+    return np.maximum(integrated_time(chain, max_rows=TAU_ROWS), 1.0)
 
 
 def _is_prior_start(s):
