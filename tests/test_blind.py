@@ -126,6 +126,23 @@ def test_verdict_on_ar1_chains():
     assert not moved["converged"] and "changed by" in moved["verdict"]
 
 
+def test_integrated_time_is_emcees_estimator_and_thins_to_the_analytic_tau():
+    import emcee
+
+    from curling.convergence import integrated_time
+    x = ar1(3000, 10, 3, 0.9, seed=4)
+    x[:, :, 2] = 3.0 * x[:, :, 2] + 1.0           # tau does not depend on the scale
+    ref = emcee.autocorr.integrated_time(x, tol=0)
+    assert np.allclose(integrated_time(x), ref, rtol=1e-10, atol=0)
+    # a long chain thinned by k = 10: tau = (1 + phi) / (1 - phi) = 199 steps of the chain
+    phi = 0.99
+    y = ar1(40000, 12, 2, phi, seed=5)
+    thin = integrated_time(y, max_rows=4000)
+    assert np.all(np.abs(thin - (1 + phi) / (1 - phi)) / ((1 + phi) / (1 - phi)) < 0.15), thin
+    with pytest.raises(ValueError, match="max_rows"):
+        integrated_time(y, max_rows=1)
+
+
 def test_verdict_flags_stuck_walkers():
     x = ar1(3000, 12, 2, 0.5)
     x[:, 3] = x[0, 3]                       # walker 3 never moves
@@ -153,6 +170,27 @@ def test_emcee_runs_until_converged_and_resumes(tmp_path):
     again = EmceeSampler(**kw, checkpoint=ck).run(g)
     assert np.array_equal(again.samples, res.samples)
     assert again.diagnostics["checks"] == res.diagnostics["checks"]
+
+
+def test_emcee_time_budget_stops_and_resumes_to_the_same_chain(tmp_path):
+    g = Gauss2D()
+    kw = dict(nwalkers=8, nsteps=400, seed=2, progress=False, converge=True,
+              start=np.array([1.0, -2.0]), init_scale=0.5, tau_factor=1e6)
+    full = EmceeSampler(**kw).run(g)
+    ck = str(tmp_path / "b.h5")
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        cut = EmceeSampler(**kw, checkpoint=ck, max_seconds=1e-9).run(g)
+    d = cut.diagnostics
+    assert d["stopped_at"] == 1 and d["stopped_by"] == "max_seconds"
+    assert not cut.converged and "time budget" in cut.verdict
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        again = EmceeSampler(**kw, checkpoint=ck).run(g)
+    assert again.diagnostics["stopped_by"] == "nsteps" == full.diagnostics["stopped_by"]
+    assert np.array_equal(again.samples, full.samples)
+    with pytest.raises(ValueError, match="max_seconds"):
+        EmceeSampler(max_seconds=0)
 
 
 def test_emcee_at_the_step_limit_says_unconverged():

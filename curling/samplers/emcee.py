@@ -69,6 +69,12 @@ class EmceeSampler(Sampler):
         Chain length after burn-in in units of tau required (default 50).
     tau_rtol : float
         Largest relative change of tau between two checks (default 0.03).
+    max_seconds : float, optional
+        Wall-time budget of the sampling in seconds (default None: none): the run stops after
+        the first step past it, checkpointed, and is reported unconverged unless the chain
+        meets the criteria. The chain up to the stop is the same as an unbudgeted run's, so a
+        run stopped by the budget resumes to the same chain; only where it stops depends on
+        the machine's speed.
     thin : int
         Keep every ``thin``-th step after burn-in (default 1).
     seed : int, optional
@@ -121,7 +127,7 @@ class EmceeSampler(Sampler):
     def __init__(self, *, nwalkers=None, nsteps=2000, burn=None, thin=1, seed=None, start=None,
                  init_scale=1e-3, moves=None, pool=None, checkpoint=None, checkpoint_every=None,
                  resume=True, progress=None, callback=None, converge=False, check_every=100,
-                 tau_factor=50.0, tau_rtol=0.03):
+                 tau_factor=50.0, tau_rtol=0.03, max_seconds=None):
         self.nwalkers = positive_int("nwalkers", nwalkers, _OWNER, 2, allow_none=True)
         self.nsteps = positive_int("nsteps", nsteps, _OWNER, 1)
         self.burn = positive_int("burn", burn, _OWNER, 0, allow_none=True)
@@ -168,6 +174,12 @@ class EmceeSampler(Sampler):
                 raise ValueError(f"{_OWNER}: {nm} must be a finite number > {lo:g}, got {v!r}")
         self.tau_factor = float(tau_factor)
         self.tau_rtol = float(tau_rtol)
+        if max_seconds is not None and (isinstance(max_seconds, bool) or
+                                        not isinstance(max_seconds, (int, float)) or
+                                        not (math.isfinite(max_seconds) and max_seconds > 0)):
+            raise ValueError(f"{_OWNER}: max_seconds must be None or a finite number of seconds "
+                             f"> 0 (a wall-time budget of the sampling), got {max_seconds!r}")
+        self.max_seconds = None if max_seconds is None else float(max_seconds)
         self._start_array = None    # the validated start array (set by run)
         self._ncall_init = 0        # log_prob calls spent on the initial positions
         self._options = {"nwalkers": nwalkers, "nsteps": nsteps, "burn": self.burn,
@@ -266,6 +278,7 @@ class EmceeSampler(Sampler):
         if show is None:
             show = sys.stderr.isatty()
         checks = _Checks(self)
+        stopped_by = "nsteps"
         stop = checks.replay(store.chain, it0) if (self.converge and chk is not None) else False
         pbar = None
         if it0 < nsteps and not stop:
@@ -299,8 +312,13 @@ class EmceeSampler(Sampler):
                         self.callback(it, st)
                     if self.converge and checks.due(it):
                         if checks.check(store.chain, it):
+                            stopped_by = "converged"
                             break
                         pbar.set_postfix_str(checks.postfix(), refresh=False)
+                    if self.max_seconds is not None and \
+                            time.perf_counter() - t0 > self.max_seconds:
+                        stopped_by = "max_seconds"
+                        break
             except BaseException:
                 if it > written:
                     save(it)
@@ -324,6 +342,9 @@ class EmceeSampler(Sampler):
                                         max_rows=TAU_ROWS))
         diag["checks"] = checks.history
         diag["stopped_at"] = n_done
+        diag["stopped_by"] = "converged" if stop else stopped_by
+        if stopped_by == "max_seconds" and not diag["converged"]:
+            diag["verdict"] += f"; stopped by the time budget max_seconds={self.max_seconds:g}"
         if not diag["converged"]:
             warnings.warn(f"{_OWNER}: {diag['verdict']}", ConvergenceWarning,
                           stacklevel=user_stacklevel())
@@ -343,7 +364,7 @@ class EmceeSampler(Sampler):
                 "init_scale": self.init_scale, "checkpoint": self.checkpoint,
                 "checkpoint_every": self.checkpoint_every, "converge": self.converge,
                 "check_every": self.check_every, "tau_factor": self.tau_factor,
-                "tau_rtol": self.tau_rtol}
+                "tau_rtol": self.tau_rtol, "max_seconds": self.max_seconds}
 
     def _burn_at(self, n):
         """Steps discarded of a chain of ``n`` steps."""
