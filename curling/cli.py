@@ -343,9 +343,9 @@ def _fit_arguments(p):
     p.add_argument("--sampler", choices=samplers, default="emcee",
                    help=f"sampler plugin, one of {', '.join(samplers)} (default: emcee)")
     p.add_argument("--setting", choices=("short", "paper"), default=None,
-                   help="the sampler's setting (its SHORT or PAPER options). short: emcee 24 "
-                        "walkers x 150 steps (50 burn-in), dynesty 60 live points (minutes; the "
-                        "report flags such chains as unconverged); paper: 100 walkers x 10000 "
+                   help="the sampler's setting (its SHORT or PAPER options). short: emcee 64 "
+                        "walkers with differential-evolution moves until converged (at most "
+                        "100000 steps), dynesty 60 live points; paper: 100 walkers x 10000 "
                         "steps (3000 burn-in), dynesty 500 live points (default: short; for a "
                         ".par file with 'runmode inverse 3 rate nsample' the setting that line "
                         "maps to, see docs/lenstool.md)")
@@ -575,14 +575,17 @@ def _demo_arguments(p):
                    help="seed of the simulation and the chains (default 0); the same seed gives "
                         "the same numbers")
     p.add_argument("--setting", choices=("short", "paper"), default="short",
-                   help="short (default, minutes on a laptop: a blind search, then chains "
-                        "stopped at 300 steps and flagged unconverged) "
+                   help="short (default, minutes on a laptop: a blind search, then the point "
+                        "fit until converged and the pixelated chain stopped at 300 steps, "
+                        "flagged unconverged) "
                         "or the paper's setting (hours to days)")
     p.add_argument("--quiet", action="store_true", help="no progress bars")
 
 
-#: the step limit of the short demo's chains (the pixelated likelihood costs ~50 ms a call)
+#: the step limit and walkers of the short demo's pixelated chain (~50 ms a call); its point
+#: fit runs the short setting until converged
 DEMO_STEPS = 300
+DEMO_PIXEL_WALKERS = 24
 #: the demo search's Nelder-Mead budget on the fit's own likelihood (iterations)
 DEMO_TARGET_ITER = 300
 
@@ -607,14 +610,16 @@ def _demo_run(args):
     write_model_par(args.out)
     stages.append(("simulate", time.perf_counter() - t0))
     opts = _setting("emcee", args.setting)
+    settings = {"image_plane": dict(opts), "pixelated": dict(opts)}
     if args.setting == "short":
-        opts["nsteps"] = DEMO_STEPS     # a step limit of minutes; the verdict says unconverged
+        # the pixelated chain: a step limit of minutes; its verdict says unconverged
+        settings["pixelated"].update(nsteps=DEMO_STEPS, nwalkers=DEMO_PIXEL_WALKERS)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         for lk in ("image_plane", "pixelated"):
             t1 = time.perf_counter()
-            print(f"  fitting with the {lk} likelihood ({opts})")
-            res, _ = fit(args.out, lk, "emcee", dict(opts), start="search", seed=args.seed,
+            print(f"  fitting with the {lk} likelihood ({settings[lk]})")
+            res, _ = fit(args.out, lk, "emcee", dict(settings[lk]), start="search", seed=args.seed,
                          progress=not args.quiet,
                          search_options={"target_maxiter": DEMO_TARGET_ITER})
             print(f"  {lk}: {res.verdict}")

@@ -3,8 +3,8 @@ and the verdict (converged or not, and why) that :class:`curling.results.Results
 
 The criterion (docs/sampling.md): the chain after burn-in is at least 50 times the longest
 integrated autocorrelation time tau (Sokal's windowed estimator as in emcee, Foreman-Mackey et
-al. 2013; :func:`integrated_time`), tau changed by less than a few per cent between two checks, and no walker is stuck
-(acceptance near zero while the others move).
+al. 2013; :func:`integrated_time`), tau changed by less than a few per cent between two checks,
+and no walker is stuck (acceptance near zero while the others move).
 """
 from __future__ import annotations
 

@@ -2,6 +2,7 @@
 (curling.convergence) and run directories whose fits never read truth.json."""
 import math
 import os
+import time
 import warnings
 
 import numpy as np
@@ -150,10 +151,11 @@ def test_verdict_flags_stuck_walkers():
     assert not v["converged"] and v["stuck_walkers"] == [3] and "stuck" in v["verdict"]
 
 
-def test_emcee_runs_until_converged_and_resumes(tmp_path):
+@pytest.mark.parametrize("moves", [None, "de"])
+def test_emcee_runs_until_converged_and_resumes(tmp_path, moves):
     g = Gauss2D()
     kw = dict(nwalkers=16, nsteps=20000, seed=3, progress=False, converge=True, check_every=200,
-              start=np.array([1.0, -2.0]), init_scale=0.5)
+              start=np.array([1.0, -2.0]), init_scale=0.5, moves=moves)
     res = EmceeSampler(**kw).run(g)
     n = res.diagnostics["stopped_at"]
     assert res.converged and n < 20000 and n % 200 == 0
@@ -170,6 +172,12 @@ def test_emcee_runs_until_converged_and_resumes(tmp_path):
     again = EmceeSampler(**kw, checkpoint=ck).run(g)
     assert np.array_equal(again.samples, res.samples)
     assert again.diagnostics["checks"] == res.diagnostics["checks"]
+    # the checks are spaced by check_every and by 5 % of the chain
+    steps = [h["step"] for h in res.diagnostics["checks"]]
+    assert all(b - a >= 200 and b >= 1.05 * a for a, b in zip(steps, steps[1:]))
+    assert res.diagnostics["stopped_by"] == "converged"
+    with pytest.raises(ValueError, match="moves must be one of"):
+        EmceeSampler(moves="snooker")
 
 
 def test_emcee_time_budget_stops_and_resumes_to_the_same_chain(tmp_path):
@@ -252,12 +260,20 @@ def test_blind_fit_recovers_the_input(tmp_path, cluster, seed, likelihood):
     c.save(tmp_path, figure=False, all_sources=False)
     truth = c.truth["params"]
     os.unlink(tmp_path / "truth.json")
+    t0 = time.perf_counter()
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         res, _ = fit(tmp_path, likelihood, "emcee", None, seed=seed, progress=False)
-    assert res.converged, res.verdict
     med, lo, hi = res.quantiles([0.5, 0.16, 0.84])
     sig = 0.5 * (hi - lo)
+    pulls = {n: abs(med[j] - truth[n]) / sig[j] for j, n in enumerate(res.param_names)}
+    worst = max(pulls, key=pulls.get)
+    d = res.diagnostics
+    print(f"\n{cluster} seed {seed} {likelihood}: converged {res.converged}, "
+          f"{d['n_tau']:.1f} tau (tau max {max(d['tau']):.0f} steps), stopped at "
+          f"{d['stopped_at']} steps, {time.perf_counter() - t0:.0f} s (load "
+          f"{os.getloadavg()[0]:.1f}), worst pull {pulls[worst]:.2f} ({worst})")
+    assert res.converged, res.verdict
     for j, name in enumerate(res.param_names):
         assert abs(med[j] - truth[name]) < 3 * sig[j], (name, med[j], sig[j], truth[name])
 

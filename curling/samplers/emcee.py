@@ -37,6 +37,10 @@ __all__ = ["EmceeSampler", "read_checkpoint", "CHECKPOINT_FORMAT_VERSION"]
 CHECKPOINT_FORMAT = "curling.emcee-checkpoint"
 CHECKPOINT_FORMAT_VERSION = 1
 _OWNER = "EmceeSampler"
+#: the named move mixes of the ``moves`` option
+MOVES = {"stretch": "emcee's stretch move (a = 2)",
+         "de": "0.8 DEMove + 0.2 DESnookerMove (differential evolution, ter Braak & Vrugt 2008)",
+         "stretch-de": "0.5 StretchMove + 0.5 DEMove"}
 #: a convergence check is due when the chain grew by this fraction since the last one
 CHECK_GROWTH = 0.05
 #: the convergence checks estimate tau on the chain thinned to at most this many steps
@@ -88,8 +92,11 @@ class EmceeSampler(Sampler):
     init_scale : float
         Ball radius as a fraction of each parameter's prior scale (half the prior's
         16-84 % range; default 1e-3).
-    moves : emcee move or list of (move, weight), optional
-        emcee's moves (default: the stretch move).
+    moves : str, emcee move or list of (move, weight), optional
+        emcee's moves (default None: the stretch move). A name of :data:`MOVES`: ``"stretch"``
+        (the stretch move, Goodman & Weare 2010), ``"de"`` (differential evolution with 20 %
+        snooker moves, ter Braak & Vrugt 2008: ``[(DEMove(), 0.8), (DESnookerMove(), 0.2)]``,
+        the short setting's), ``"stretch-de"`` (``[(StretchMove(), 0.5), (DEMove(), 0.5)]``).
     pool : object with ``map``, optional
         ``curling.parallel.pool(n, model)``, ``mpi_pool(model)`` (the model is sent once), or
         any pool (``multiprocessing.Pool``, schwimmbad, ``MPIPoolExecutor``).
@@ -116,9 +123,10 @@ class EmceeSampler(Sampler):
 
     #: the paper's setting (paper Sect. 4): ``EmceeSampler(**EmceeSampler.PAPER)``
     PAPER = {"nwalkers": 100, "nsteps": 10000, "burn": 3000}
-    #: the documented short setting (the demo, ``curling fit``): until converged (50 tau, tau
-    #: stable to 3 %), at most 20000 steps, the first 30 % discarded
-    SHORT = {"nwalkers": 24, "nsteps": 20000, "burn": None, "converge": True}
+    #: the documented short setting (the demo, ``curling fit``): 64 walkers with differential
+    #: evolution moves until converged (50 tau, tau stable to 3 %), at most 100000 steps, the
+    #: first 30 % discarded (docs/sampling.md, "Convergence": the measurements behind it)
+    SHORT = {"nwalkers": 64, "nsteps": 100000, "burn": None, "converge": True, "moves": "de"}
     #: the checkpoint's file name in a fit directory (an HDF5 file, see the module docstring)
     checkpoint_name = "checkpoint.h5"
     #: the walkers can start from given positions (``start=``)
@@ -145,6 +153,9 @@ class EmceeSampler(Sampler):
             raise ValueError(f"{_OWNER}: init_scale must be a finite float > 0 (fraction of "
                              f"the prior scale), got {init_scale!r}")
         self.init_scale = float(init_scale)
+        if isinstance(moves, str) and moves not in MOVES:
+            raise ValueError(f"{_OWNER}: moves must be one of {sorted(MOVES)}, an emcee move or a "
+                             f"list of (move, weight), got {moves!r}")
         self.moves = moves
         self.pool = pool
         self.checkpoint = None if checkpoint is None else os.fspath(checkpoint)
@@ -233,7 +244,8 @@ class EmceeSampler(Sampler):
             _check_resume(chk, fp, chain_settings, self.checkpoint)
 
         vf = _vectorized(model, self.pool)
-        sampler = emcee.EnsembleSampler(nwalkers, ndim, f if vf is None else vf, moves=self.moves,
+        sampler = emcee.EnsembleSampler(nwalkers, ndim, f if vf is None else vf,
+                                        moves=_make_moves(self.moves),
                                         pool=None if self.pool is None else MapPool(mapper),
                                         vectorize=vf is not None)
         nsteps = self.nsteps
@@ -330,7 +342,6 @@ class EmceeSampler(Sampler):
 
         n_done = it
         chain, lps, lls = store.chain[:n_done], store.lps[:n_done], store.lls[:n_done]
-        del store
         burn = self._burn_at(n_done)
         post = chain[burn:]
         with warnings.catch_warnings():
@@ -610,7 +621,19 @@ def _mt_seed(seed):
     return int(np.random.SeedSequence(seed).generate_state(1)[0])
 
 
+def _make_moves(moves):
+    """emcee's moves of a ``moves`` option (a name of MOVES: new move objects per run)."""
+    if not isinstance(moves, str):
+        return moves
+    from emcee import moves as em
+    return {"stretch": lambda: None,
+            "de": lambda: [(em.DEMove(), 0.8), (em.DESnookerMove(), 0.2)],
+            "stretch-de": lambda: [(em.StretchMove(), 0.5), (em.DEMove(), 0.5)]}[moves]()
+
+
 def _moves_description(moves):
+    if isinstance(moves, str):
+        return moves
     if moves is None:
         return "StretchMove(a=2.0)"
     if isinstance(moves, (int, float)):
