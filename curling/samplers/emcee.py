@@ -62,13 +62,14 @@ class EmceeSampler(Sampler):
         3000/10000: ``round(0.3 * nsteps)``, or of the length at which a ``converge`` run
         stopped).
     converge : bool
-        Run until converged (default False: exactly ``nsteps``): every ``check_every`` steps the
-        integrated autocorrelation time tau of the chain after burn-in is estimated; the run
+        Run until converged (default False: exactly ``nsteps``): at multiples of ``check_every``
+        steps, at least 5 % of the chain apart, the integrated autocorrelation time tau of the
+        chain after burn-in is estimated (on the chain thinned to at most 4096 steps); the run
         stops when that chain is at least ``tau_factor`` tau long and every parameter's tau
         changed by less than ``tau_rtol`` (relative) since the previous check, or at
         ``nsteps``, then reported unconverged (:func:`convergence_verdict`).
     check_every : int
-        Steps between convergence checks (default 100).
+        Smallest spacing of the convergence checks, in steps (default 100).
     tau_factor : float
         Chain length after burn-in in units of tau required (default 50).
     tau_rtol : float
