@@ -343,7 +343,7 @@ def _fit_arguments(p):
     p.add_argument("--sampler", choices=samplers, default="emcee",
                    help=f"sampler plugin, one of {', '.join(samplers)} (default: emcee)")
     p.add_argument("--setting", choices=("short", "paper"), default=None,
-                   help="the sampler's setting (its SHORT or PAPER options). short: emcee 64 "
+                   help="the sampler's setting (its SHORT or PAPER options). short: emcee 24 "
                         "walkers with differential-evolution moves until converged (at most "
                         "100000 steps), dynesty 60 live points; paper: 100 walkers x 10000 "
                         "steps (3000 burn-in), dynesty 500 live points (default: short; for a "
@@ -575,17 +575,19 @@ def _demo_arguments(p):
                    help="seed of the simulation and the chains (default 0); the same seed gives "
                         "the same numbers")
     p.add_argument("--setting", choices=("short", "paper"), default="short",
-                   help="short (default, minutes on a laptop: a blind search, then the point "
-                        "fit until converged and the pixelated chain stopped at 300 steps, "
-                        "flagged unconverged) "
+                   help="short (default, minutes on a laptop: a blind search, then the "
+                        "source-plane fit until converged and the pixelated chain stopped at "
+                        "200 steps, flagged unconverged) "
                         "or the paper's setting (hours to days)")
     p.add_argument("--quiet", action="store_true", help="no progress bars")
 
 
-#: the step limit and walkers of the short demo's pixelated chain (~50 ms a call); its point
-#: fit runs the short setting until converged
-DEMO_STEPS = 300
-DEMO_PIXEL_WALKERS = 24
+#: the step limit of the short demo's pixelated chain (~50 ms a call); its point fit (the
+#: source plane) runs the short setting until converged
+DEMO_STEPS = 200
+#: the demo's point-image likelihood: the source plane converges in minutes (docs/sampling.md,
+#: "Convergence"); the image plane needs ~10^6 calls of ~0.3 ms for 50 tau
+DEMO_POINT = "source_plane"
 #: the demo search's Nelder-Mead budget on the fit's own likelihood (iterations)
 DEMO_TARGET_ITER = 300
 
@@ -610,13 +612,13 @@ def _demo_run(args):
     write_model_par(args.out)
     stages.append(("simulate", time.perf_counter() - t0))
     opts = _setting("emcee", args.setting)
-    settings = {"image_plane": dict(opts), "pixelated": dict(opts)}
+    settings = {DEMO_POINT: dict(opts), "pixelated": dict(opts)}
     if args.setting == "short":
         # the pixelated chain: a step limit of minutes; its verdict says unconverged
-        settings["pixelated"].update(nsteps=DEMO_STEPS, nwalkers=DEMO_PIXEL_WALKERS)
+        settings["pixelated"]["nsteps"] = DEMO_STEPS
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        for lk in ("image_plane", "pixelated"):
+        for lk in (DEMO_POINT, "pixelated"):
             t1 = time.perf_counter()
             print(f"  fitting with the {lk} likelihood ({settings[lk]})")
             res, _ = fit(args.out, lk, "emcee", dict(settings[lk]), start="search", seed=args.seed,
@@ -703,10 +705,11 @@ SUBCOMMANDS = {
         add_arguments=_report_arguments, run=_report_run),
     "demo": Subcommand(
         help="the main job: simulate the A2744-like cluster, fit it two ways, report",
-        description="Simulate the A2744-like mock cluster, fit it with the image-plane and the "
+        description="Simulate the A2744-like mock cluster, fit it with the source-plane and the "
                     "pixelated likelihoods (emcee, started blind: the staged search from the "
-                    "priors, never the input model; the short setting stops the chains at 300 "
-                    "steps and reports them unconverged), and write the report. Deterministic "
+                    "priors, never the input model; the short setting runs the source-plane "
+                    "chain until converged and stops the pixelated one at 200 steps, reported "
+                    "unconverged), and write the report. Deterministic "
                     "for a seed.",
         add_arguments=_demo_arguments, run=_demo_run),
     "bench": Subcommand(
