@@ -345,7 +345,7 @@ def _fit_arguments(p):
     p.add_argument("--setting", choices=("short", "paper"), default=None,
                    help="the sampler's setting (its SHORT or PAPER options). short: emcee 24 "
                         "walkers with differential-evolution moves until converged (at most "
-                        "100000 steps), dynesty 60 live points; paper: 100 walkers x 10000 "
+                        "200000 steps), dynesty 60 live points; paper: 100 walkers x 10000 "
                         "steps (3000 burn-in), dynesty 500 live points (default: short; for a "
                         ".par file with 'runmode inverse 3 rate nsample' the setting that line "
                         "maps to, see docs/lenstool.md)")

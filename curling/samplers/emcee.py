@@ -125,9 +125,9 @@ class EmceeSampler(Sampler):
     #: the paper's setting (paper Sect. 4): ``EmceeSampler(**EmceeSampler.PAPER)``
     PAPER = {"nwalkers": 100, "nsteps": 10000, "burn": 3000}
     #: the documented short setting (the demo, ``curling fit``): 24 walkers with differential
-    #: evolution moves until converged (50 tau, tau stable to 3 %), at most 100000 steps, the
+    #: evolution moves until converged (50 tau, tau stable to 3 %), at most 200000 steps, the
     #: first 30 % discarded (docs/sampling.md, "Convergence": the measurements behind it)
-    SHORT = {"nwalkers": 24, "nsteps": 100000, "burn": None, "converge": True, "moves": "de"}
+    SHORT = {"nwalkers": 24, "nsteps": 200000, "burn": None, "converge": True, "moves": "de"}
     #: the checkpoint's file name in a fit directory (an HDF5 file, see the module docstring)
     checkpoint_name = "checkpoint.h5"
     #: the walkers can start from given positions (``start=``)
