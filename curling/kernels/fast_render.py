@@ -123,14 +123,14 @@ def classify_blocks(bx, by, axr, ayr, brad, bspread, bmfix, bc2, btol, blk_m1, b
             md = 1.0 + f * m1
             rho0 = brad[bi] * md + f * bspread[bi]
             rt = rtrunc[k]
-            _, rlo0, _ = _radius_range(tx, ty, f, axr[bi], ayr[bi], x0[k], y0[k], cos_p[k],
-                                       sin_p[k], inv_q[k], rho0)
+            rho = rho0 + f * e
+            rc, rlo, rhi = _radius_range(tx, ty, f, axr[bi], ayr[bi], x0[k], y0[k], cos_p[k],
+                                         sin_p[k], inv_q[k], rho)
+            rlo0 = max(0.0, rc - rho0 * inv_q[k])
             if rlo0 < rt:
                 il = _tab_index(rlo0, rmax[k], ntab) - 1.0
                 il = min(max(il, 0.0), float(ntab))
                 vmax += table[k, int(il)]
-            _, rlo, rhi = _radius_range(tx, ty, f, axr[bi], ayr[bi], x0[k], y0[k], cos_p[k],
-                                        sin_p[k], inv_q[k], rho0 + f * e)
             if rlo >= rt:
                 continue
             up, low, gs, hs = _bracket(rlo, rhi, rmax[k], rt, ntab, table, gsup, hsup, k)

@@ -197,7 +197,6 @@ class FastRender:
         BI, BJ = np.meshgrid(np.arange(ny) // B, np.arange(nx) // B, indexing="ij")
         #: block of each pixel
         self.blkid = np.ascontiguousarray((BI * self.nbx + BJ).ravel())
-        self.exact_blocks = None
         noise = lk._noise
         tau = lk.tolerance
         if img.psf is None:
@@ -411,7 +410,6 @@ class FastRender:
         out = np.zeros(npix)
         bound = np.ascontiguousarray(tbound[self.tileid])
         busy = np.zeros(npix, dtype=np.uint8)
-        self.exact_blocks = bad if free else None
         gx = gy = hxx = hxy = hyy = self._zero_nodes
         axc = ayc = self._zero_pix
         texact = np.zeros(nt, dtype=np.uint8)
