@@ -274,6 +274,10 @@ class Sersic:
         return float(special.gammaincc(2.0 * self.n, self._b + math.log(1.0 / t)))
 
 
+#: the fields of a pack proportional to the sources' flux
+_SCALED = ("amp", "cap0", "cap1", "i_e")
+
+
 @dataclass(frozen=True, eq=False)
 class SersicPack:
     """Many Sérsic sources as one struct of arrays (one entry per source), the kernels' input.
@@ -363,6 +367,45 @@ class SersicPack:
             a.setflags(write=False)
             arrs[k] = a
         return cls(**arrs, zero_point=zp, truncation=t, core=rc, sources=srcs)
+
+    @classmethod
+    def stack(cls, packs, scale=None):
+        """One pack holding the sources of ``packs`` in order, the light of ``packs[k]``
+        multiplied by ``scale[k]`` (the profile fields ``amp``, ``cap0``, ``cap1`` and ``i_e``
+        scaled; the ``sources`` kept as given).
+
+        Parameters
+        ----------
+        packs : sequence of SersicPack
+            With the same zero point, truncation and core.
+        scale : 1-D array (len(packs),), optional
+            Flux factors (> 0; default 1).
+
+        Returns
+        -------
+        SersicPack
+        """
+        packs = list(packs)
+        if not packs or not all(isinstance(q, SersicPack) for q in packs):
+            raise TypeError("SersicPack.stack: packs must be a non-empty sequence of SersicPack")
+        first = packs[0]
+        for q in packs[1:]:
+            if (q.zero_point, q.truncation, q.core) != (first.zero_point, first.truncation,
+                                                        first.core):
+                raise ValueError("SersicPack.stack: the packs must share zero_point, truncation "
+                                 "and core")
+        f = np.ones(len(packs)) if scale is None else np.asarray(scale, dtype=float)
+        if f.shape != (len(packs),) or not np.all(np.isfinite(f) & (f > 0)):
+            raise ValueError(f"SersicPack.stack: scale must be {len(packs)} finite numbers > 0, "
+                             f"got {scale!r}")
+        arrs = {}
+        for k in _ks.PACK_FIELDS + ("z", "i_e"):
+            parts = [getattr(q, k) * (f[j] if k in _SCALED else 1.0) for j, q in enumerate(packs)]
+            a = np.ascontiguousarray(np.concatenate(parts), dtype=np.float64)
+            a.setflags(write=False)
+            arrs[k] = a
+        return cls(**arrs, zero_point=first.zero_point, truncation=first.truncation,
+                   core=first.core, sources=tuple(s for q in packs for s in q.sources))
 
     def __len__(self):
         return int(self.x0.size)
@@ -455,12 +498,13 @@ class SersicPack:
                 def g(r):
                     r = np.asarray(r, dtype=float)
                     v = amp * np.exp(-b * (r / re) ** (1.0 / n)) * (b / n) * (r / re) ** (1.0 / n) / r
-                    return np.where(r > 0, v, 0.0 if n < 0.5 else (amp * b / re if n == 0.5
+                    # at R = 0: |I'(0)| = 0 for n < 1, amp b / R_e for n = 1, inf for n > 1
+                    return np.where(r > 0, v, 0.0 if n < 1.0 else (amp * b / re if n == 1.0
                                                                    else math.inf))
             peak = re * ((1.0 - n) / b) ** n if n < 1.0 else 0.0
             lo = np.maximum(R, rc)
             with np.errstate(divide="ignore", over="ignore", invalid="ignore"):
-                gs = np.where(lo <= peak, g(peak) if peak > 0 else 0.0, g(lo))
+                gs = np.where(lo <= peak, g(peak), g(lo)) if peak > 0 else g(lo)
             if rc > 0:
                 gs = np.where(R < rc, np.maximum(gs, 2.0 * c1 / rc), gs)
             r_max[j] = rmax

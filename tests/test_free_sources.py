@@ -290,3 +290,26 @@ def test_fast_free_sources_within_tau_sigma_of_full(toy):
         assert np.all(bound <= 1e-3 * noise * (1 + 1e-9))
         lkf.model_image(st)
         np.testing.assert_allclose(lkf.source_fluxes, a, rtol=1e-4, atol=1e-9)
+
+
+def test_fast_free_sources_rerender_when_the_flux_guess_is_low(toy):
+    """Flux guesses far below the solved fluxes: the render's bound no longer covers the
+    solved model, so the sources are rendered again at grown guesses; the result is still
+    within its bound and within tau sigma of the full sampling."""
+    from curling.likelihoods._source_light import unit_images
+    m, lk = _free_model(toy)
+    mf = Model(toy["mass"], [Pixelated(toy["image"], toy["src"], subsample=2, free_sources=True,
+                                       method="full")], toy["priors"])
+    lkf = mf.likelihoods[0]
+    p = dict(zip(m.param_names, m.theta_from(toy["truth"])))
+    st = State(p, m._dls_fixed, m.fast.packs(p), m.fast)
+    lk.model_image(st)
+    a0 = lk.source_fluxes.copy()
+    lk._light.flux_guess[:] = 1e-3 * a0
+    fast = lk.model_image(st).ravel()
+    assert np.all(lk._light.flux_guess >= a0)  # grown past the solved fluxes
+    bound = lk.last_bound.ravel()
+    full = lk.source_fluxes @ unit_images(lkf, st, lkf._light.unit_packs(p))
+    noise = toy["image"].noise.ravel()
+    assert np.all(np.abs(fast - full) <= bound * (1 + 1e-9) + 1e-14)
+    assert np.all(bound <= 1e-3 * noise * (1 + 1e-9))

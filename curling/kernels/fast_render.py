@@ -205,7 +205,7 @@ def render_blocks(bstate, bbound, bexact, nx, ny, bsize, nbx, xc0, yc0, ps, cax0
                   gx, gy, gx0, gy0, h, hxx, hxy, hyy, spread, mfix, sxx, sxy, syy, c2, dmax, q2, q4,
                   blk_m2, blk_e, blk_es, sub_x, sub_y, sub_ax0, sub_ay0, nsub, dlsds, x0, y0, cos_p, sin_p,
                   inv_q, inv_re2, c, b, amp, u_trunc, u_core, cap0, cap1, rcore, rmax, table, gsup,
-                  hsup, rtrunc, jump, tol, area, out, busy, bound):
+                  hsup, rtrunc, jump, tol, area, out, busy, bound, split):
     """Render the pixels of the non-empty blocks (module docstring), row by row.
 
     Pixel p has centre theta_c and sub-pixels ``theta_j = theta_c + delta_j``; the exact
@@ -297,8 +297,14 @@ def render_blocks(bstate, bbound, bexact, nx, ny, bsize, nbx, xc0, yc0, ps, cax0
         Light at the truncation radius.
     tol : 1-D float64 array (npix,), e-/s per pixel
     area : float, arcsec^2
-    out, bound : 1-D float64 arrays (npix,), e-/s per pixel (written in the non-empty blocks)
+    out : 2-D float64 array (ngroup, npix), e-/s per pixel (written in the non-empty blocks)
+        ``ngroup = 1``: the summed light of the sources; ``split``: one row per source
+        (``ngroup = nsrc``), the light of each source alone. The decisions and ``bound`` are the
+        same in both modes (the bound of the sum of the rows).
+    bound : 1-D float64 array (npix,), e-/s per pixel (written in the non-empty blocks)
     busy : 1-D uint8 array (npix,) (written in the non-empty blocks)
+    split : bool
+        Write each source's light to its own row of ``out``.
     """
     ntask = min(ny, NTASK)
     nsrc = x0.size
@@ -310,8 +316,10 @@ def render_blocks(bstate, bbound, bexact, nx, ny, bsize, nbx, xc0, yc0, ps, cax0
     ppc = max(1, _CH // nsub)
     side = int(round(math.sqrt(nsub)))
     nbuf = max(nx, ppc * nsub)
+    ngroup = out.shape[0]
     for task in prange(ntask):
-        u, ubits, ebuf, mbits, mf, pa, k1bits, k1f, pb, k2bits, k2f, acc = _scratch(nbuf)
+        u, ubits, ebuf, mbits, mf, pa, k1bits, k1f, pb, k2bits, k2f, _acc = _scratch(nbuf)
+        accs = np.empty((ngroup, nbuf))
         tx = np.empty(nbuf)
         ty = np.empty(nbuf)
         ax = np.empty(nbuf)
@@ -338,8 +346,28 @@ def render_blocks(bstate, bbound, bexact, nx, ny, bsize, nbx, xc0, yc0, ps, cax0
                         sub_ax0, sub_ay0, nsub, ppc, nsrc, ntab, dlsds, x0, y0, cos_p, sin_p,
                         inv_q, inv_re2, c, b, amp, u_trunc, u_core, cap0, cap1, rcore, rmax,
                         table, gsup, hsup, rtrunc, jump, tol, area, out, busy, bound, u, ubits,
-                        ebuf, mbits, mf, pa, k1bits, k1f, pb, k2bits, k2f, acc, tx, ty, ax, ay,
-                        colx, coly, colsx, colsy, jl, pl, bl, vs, bb, rlo, rhi, ld2, lin, ilo, ihi)
+                        ebuf, mbits, mf, pa, k1bits, k1f, pb, k2bits, k2f, accs, tx, ty, ax, ay,
+                        colx, coly, colsx, colsy, jl, pl, bl, vs, bb, rlo, rhi, ld2, lin, ilo, ihi,
+                        split)
+
+
+@jit_fma
+def _groups_chunk(n, tx, ty, ax, ay, dlsds, x0, y0, cos_p, sin_p, inv_q, inv_re2, c, b, amp,
+                  u_trunc, u_core, cap0, cap1, u, ubits, ebuf, mbits, mf, pa, k1bits, k1f, pb,
+                  k2bits, k2f, accs, split):
+    """The light of the first ``n`` samples into ``accs``: summed over the sources into row 0,
+    or (``split``) source k into row k."""
+    if not split:
+        _sources_chunk(tx[:n], ty[:n], ax[:n], ay[:n], dlsds, x0, y0, cos_p, sin_p, inv_q,
+                       inv_re2, c, b, amp, u_trunc, u_core, cap0, cap1, u, ubits, ebuf, mbits,
+                       mf, pa, k1bits, k1f, pb, k2bits, k2f, accs[0])
+        return
+    for k in range(x0.size):
+        e = k + 1
+        _sources_chunk(tx[:n], ty[:n], ax[:n], ay[:n], dlsds[k:e], x0[k:e], y0[k:e], cos_p[k:e],
+                       sin_p[k:e], inv_q[k:e], inv_re2[k:e], c[k:e], b[k:e], amp[k:e],
+                       u_trunc[k:e], u_core[k:e], cap0[k:e], cap1[k:e], u, ubits, ebuf, mbits,
+                       mf, pa, k1bits, k1f, pb, k2bits, k2f, accs[k])
 
 
 @jit_fma
@@ -348,9 +376,11 @@ def _render_row(i, bstate, bbound, bexact, nx, bsize, nbx, xc0, yc0, ps, cax0, c
                sq4, blk_m2, blk_e, blk_es, sub_x, sub_y, sub_ax0, sub_ay0, nsub, ppc, nsrc, ntab, dlsds,
                x0, y0, cos_p, sin_p, inv_q, inv_re2, c, b, amp, u_trunc, u_core, cap0, cap1,
                rcore, rmax, table, gsup, hsup, rtrunc, jump, tol, area, out, busy, bound, u,
-               ubits, ebuf, mbits, mf, pa, k1bits, k1f, pb, k2bits, k2f, acc, tx, ty, ax, ay,
-               colx, coly, colsx, colsy, jl, pl, bl, vs, bb, rlo, rhi, ld2, lin, ilo, ihi):
-    """One row of :func:`render_blocks` (scratch arrays from the caller)."""
+               ubits, ebuf, mbits, mf, pa, k1bits, k1f, pb, k2bits, k2f, accs, tx, ty, ax, ay,
+               colx, coly, colsx, colsy, jl, pl, bl, vs, bb, rlo, rhi, ld2, lin, ilo, ihi, split):
+    """One row of :func:`render_blocks` (scratch arrays from the caller; ``accs`` one row per
+    row of ``out``)."""
+    ngroup = out.shape[0]
     brow = (i // bsize) * nbx
     yrow = yc0 + i * ps
     # the row's pixels in non-empty blocks
@@ -392,9 +422,9 @@ def _render_row(i, bstate, bbound, bexact, nx, bsize, nbx, xc0, yc0, ps, cax0, c
                                + wx3 * coly[q + 3])
             axc[p] = ax[t]
             ayc[p] = ay[t]
-    _sources_chunk(tx[:n], ty[:n], ax[:n], ay[:n], dlsds, x0, y0, cos_p, sin_p, inv_q,
-                   inv_re2, c, b, amp, u_trunc, u_core, cap0, cap1, u, ubits, ebuf, mbits,
-                   mf, pa, k1bits, k1f, pb, k2bits, k2f, acc)
+    _groups_chunk(n, tx, ty, ax, ay, dlsds, x0, y0, cos_p, sin_p, inv_q, inv_re2, c, b, amp,
+                  u_trunc, u_core, cap0, cap1, u, ubits, ebuf, mbits, mf, pa, k1bits, k1f, pb,
+                  k2bits, k2f, accs, split)
     # passed blocks take the centre sample; the per-pixel ones are compacted (index t)
     m = 0
     for t in range(n):
@@ -402,7 +432,8 @@ def _render_row(i, bstate, bbound, bexact, nx, bsize, nbx, xc0, yc0, ps, cax0, c
         p = p0 + j
         blk = brow + j // bsize
         if bstate[blk] == PASSED:
-            out[p] = area * acc[t]
+            for g in range(ngroup):
+                out[g, p] = area * accs[g, t]
             bound[p] = bbound[blk]
             busy[p] = 0
         else:
@@ -490,7 +521,8 @@ def _render_row(i, bstate, bbound, bexact, nx, bsize, nbx, xc0, yc0, ps, cax0, c
         v = area * vs[t] * (1.0 + 1e-9)
         w = area * bb[t] * (1.0 + 1e-9)
         if v <= tol[p]:
-            out[p] = area * acc[tt]
+            for g in range(ngroup):
+                out[g, p] = area * accs[g, tt]
             bound[p] = v
             busy[p] = 0
         elif (not bexact[bl[t]]) and w <= tol[p]:
@@ -499,7 +531,8 @@ def _render_row(i, bstate, bbound, bexact, nx, bsize, nbx, xc0, yc0, ps, cax0, c
             pl[nb2] = p
             nb2 += 1
         else:
-            out[p] = 0.0
+            for g in range(ngroup):
+                out[g, p] = 0.0
             bound[p] = w
             busy[p] = 1
     if nb2 == 0:
@@ -539,11 +572,12 @@ def _render_row(i, bstate, bbound, bexact, nx, bsize, nbx, xc0, yc0, ps, cax0, c
                                         + wx2 * colsx[a, q + 2] + wx3 * colsx[a, q + 3])
                 ay[rr_] = sub_ay0[s] + (wx0 * colsy[a, q] + wx1 * colsy[a, q + 1]
                                         + wx2 * colsy[a, q + 2] + wx3 * colsy[a, q + 3])
-        _sources_chunk(tx[:ms], ty[:ms], ax[:ms], ay[:ms], dlsds, x0, y0, cos_p, sin_p,
-                       inv_q, inv_re2, c, b, amp, u_trunc, u_core, cap0, cap1, u, ubits,
-                       ebuf, mbits, mf, pa, k1bits, k1f, pb, k2bits, k2f, acc)
-        for t in range(g0, g1):
-            tot = 0.0
-            for jj in range((t - g0) * nsub, (t - g0 + 1) * nsub):
-                tot += acc[jj]
-            out[pl[t]] = scale * tot
+        _groups_chunk(ms, tx, ty, ax, ay, dlsds, x0, y0, cos_p, sin_p, inv_q, inv_re2, c, b,
+                      amp, u_trunc, u_core, cap0, cap1, u, ubits, ebuf, mbits, mf, pa, k1bits,
+                      k1f, pb, k2bits, k2f, accs, split)
+        for g in range(ngroup):
+            for t in range(g0, g1):
+                tot = 0.0
+                for jj in range((t - g0) * nsub, (t - g0 + 1) * nsub):
+                    tot += accs[g, jj]
+                out[g, pl[t]] = scale * tot

@@ -32,6 +32,7 @@ import numpy as np
 from ..data.pixels import pixel_centers
 from ..kernels import dpie_bounds as _db
 from ..kernels import interp as _ki
+from ..kernels import sersic_tables as _kt
 from ..kernels.fast_render import (
     EMPTY,
     PASSED,
@@ -108,7 +109,9 @@ def _cells(n, side):
 
 
 def source_tables(pack, n_table):
-    """The profile tables the fast render needs for ``pack``.
+    """The profile tables the fast render needs for ``pack`` (compiled:
+    :func:`curling.kernels.sersic_tables.profile_tables`, the values of
+    :meth:`~curling.sources.SersicPack.radial_tables` and :func:`curvature_table`).
 
     Parameters
     ----------
@@ -122,10 +125,32 @@ def source_tables(pack, n_table):
         :meth:`curling.sources.SersicPack.radial_tables`, :func:`curvature_table` and the light
         at the truncation radius (e-/s/arcsec^2; 0 when not truncated).
     """
-    rmax, table, gsup, rtrunc = pack.radial_tables(int(n_table))
-    hsup = curvature_table(pack, rmax, int(n_table))
+    N = int(n_table)
+    k = len(pack)
+    rmax, rtrunc = np.empty(k), np.empty(k)
+    table, gsup, hsup = np.empty((k, N + 1)), np.empty((k, N + 1)), np.empty((k, N + 1))
+    rc = float(pack.core)
+    for j, s in enumerate(pack.sources):
+        n, b, re = float(s.n), float(pack.b[j]), float(s.r_eff)
+        rt = s.truncation_radius(pack.truncation) if pack.truncation > 0 else math.inf
+        rtrunc[j] = rt
+        rmax[j] = rt if math.isfinite(rt) else re * (1.0 + 700.0 / b) ** n
+        _kt.profile_tables(n, b, re, float(pack.amp[j]), rc, float(pack.cap0[j]),
+                           float(pack.cap1[j]), rt, rmax[j], N, table[j], gsup[j], hsup[j])
     jump = np.where(np.isfinite(rtrunc), pack.truncation * pack.i_e, 0.0)
     return tuple(np.ascontiguousarray(a) for a in (rmax, table, gsup, rtrunc, hsup, jump))
+
+
+def _sample_into(out, pix, tx, ty, ax, ay, dls, pack, s, ps, split):
+    """``out[:, pix]``: the pixels ``pix`` sampled s x s at the rays given (sub-pixel-major),
+    the summed light into row 0 or (``split``: ``pack`` is then the list of the single-source
+    packs) source k into row k."""
+    from ..simulate import render_pixels
+    if not split:
+        out[0, pix] = render_pixels(tx, ty, ax, ay, dls, pack, s, ps)
+        return
+    for k, q in enumerate(pack):
+        out[k, pix] = render_pixels(tx, ty, ax, ay, dls[k:k + 1], q, s, ps)
 
 
 class FastRender:
@@ -347,7 +372,8 @@ class FastRender:
                       "fine": [np.zeros(nf), np.zeros(nf)], "fine_done": np.zeros(nf, dtype=bool)}
         return part
 
-    def image(self, lk, packs, dls, source=None, pack=None, tables=None, tol_scale=1.0):
+    def image(self, lk, packs, dls, source=None, pack=None, tables=None, tol_scale=1.0,
+              split=None):
         """Model image (flat, e-/s per pixel) and its bound per pixel.
 
         Parameters
@@ -360,14 +386,22 @@ class FastRender:
         source : int, optional
             Only that source (an index), else all of them.
         pack : SersicPack, optional
-            With ``source``: render this single-source pack instead of the likelihood's own
-            (free source shapes), with its ``tables``.
+            Render this pack instead of the likelihood's own (free source shapes), with its
+            ``tables``: a single-source pack with ``source``, else one entry per source.
         tables : tuple, optional
             ``(rmax, table, gsup, rtrunc, hsup, jump)`` of ``pack`` (:func:`source_tables`).
         tol_scale : float
             Multiplies every pixel's tolerance (e.g. ``1 / flux`` for a unit-flux render).
+        split : list of SersicPack, optional
+            The single-source packs of ``pack`` (scaled like it): return each one's image (2-D,
+            one row per source) instead of their sum; the decisions, and so the bound (of the
+            sum of the rows), are those of the summed render.
+
+        Returns
+        -------
+        image : 1-D array (npix,), or 2-D (nsrc, npix) with ``split``; e-/s per pixel
+        bound : 1-D array (npix,), e-/s per pixel
         """
-        from ..simulate import render_pixels
         rows = packs.get("dpie") if packs else None
         if rows is None:
             rows = (np.zeros(0),) * 8
@@ -385,9 +419,12 @@ class FastRender:
                 p = lk._subpacks[k]
                 rmax, table, gsup, rtrunc = rmax[sl], table[sl], gsup[sl], rtrunc[sl]
                 hsup, jump = hsup[sl], jump[sl]
-            else:
-                p = pack
-                rmax, table, gsup, rtrunc, hsup, jump = tables
+        if pack is not None:
+            p = pack
+            rmax, table, gsup, rtrunc, hsup, jump = tables
+        ngroup = len(split) if split else 1
+        if ngroup != 1 and ngroup != len(p):
+            raise ValueError(f"fast render: split has {ngroup} packs for {len(p)} sources")
         tol, ttol = self.tol, self.ttol
         if tol_scale != 1.0:
             tol, ttol = tol * tol_scale, ttol * tol_scale
@@ -407,7 +444,7 @@ class FastRender:
         self.last_n_pass_tiles = int((state == PASSED).sum())
         self.last_interp_error = float(err[live].max()) if tlist.size else 0.0
         self.last_n_nodes = 0
-        out = np.zeros(npix)
+        out = np.zeros((ngroup, npix))
         bound = np.ascontiguousarray(tbound[self.tileid])
         busy = np.zeros(npix, dtype=np.uint8)
         gx = gy = hxx = hxy = hyy = self._zero_nodes
@@ -443,7 +480,7 @@ class FastRender:
                           np.ascontiguousarray(self._memo["err_s"]), cc.x, cc.y,
                           cc.ax0, cc.ay0, self.s * self.s, dls, *p.kernel_args(), float(p.core),
                           rmax, table, gsup, hsup, rtrunc, jump, tol, self.ps * self.ps, out,
-                          busy, bound)
+                          busy, bound, bool(split))
         idx = np.flatnonzero(busy == 1)
         n_fine = 0
         if idx.size and free and lk.interpolate:
@@ -458,7 +495,7 @@ class FastRender:
             ok &= bf <= tol[idx]
             fine = idx[ok]
             if fine.size:
-                self._fine_sample(packs, fine, cc, out, dls, p)
+                self._fine_sample(packs, fine, cc, out, dls, split or p, bool(split))
                 bound[fine] = bf[ok]
                 n_fine = int(fine.size)
                 idx = idx[~ok]
@@ -472,17 +509,17 @@ class FastRender:
             if free:
                 add_deflection(packs, tx, ty, ax, ay)
             bound[idx] = 0.0
-            out[idx] = render_pixels(tx, ty, ax, ay, dls, p, self.s, self.ps)
+            _sample_into(out, idx, tx, ty, ax, ay, dls, split or p, self.s, self.ps,
+                         bool(split))
         self.last_n_fine = n_fine
         self.last_n_tiles = int(tlist.size)
         self.last_n_exact = int(idx.size)
         self.last_n_busy = int(np.count_nonzero(busy))
-        return out, bound
+        return (out if split else out[0]), bound
 
-    def _fine_sample(self, packs, pix, cc, out, dls, p):
+    def _fine_sample(self, packs, pix, cc, out, dls, p, split):
         """Sample the pixels ``pix`` s x s with the free deflection interpolated from the fine
         node grid (its nodes evaluated once per lens, where first needed)."""
-        from ..simulate import render_pixels
         gxf0, gyf0, (nyf, nxf) = self.fine
         ny, nx = self.shape
         need = np.zeros(nyf * nxf, dtype=bool)
@@ -504,7 +541,7 @@ class FastRender:
         ax, ay = cc.ax0[sub].copy(), cc.ay0[sub].copy()
         _ki.bicubic_add(gx.reshape(nyf, nxf), gy.reshape(nyf, nxf), gxf0, gyf0, self.ps, tx, ty,
                         ax, ay)
-        out[pix] = render_pixels(tx, ty, ax, ay, dls, p, self.s, self.ps)
+        _sample_into(out, pix, tx, ty, ax, ay, dls, p, self.s, self.ps, split)
 
     def tile_pixels(self, tiles):
         """Flat indices of the pixels of the tiles ``tiles`` (1-D int array), tile by tile."""

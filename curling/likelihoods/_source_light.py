@@ -154,12 +154,13 @@ class SourceLight:
         self.amplitudes = np.zeros(nsrc)
         #: upper guesses of the fluxes (e-/s) that set the fast render's tolerance per unit
         #: flux: twice the input fluxes at first, then 1.5 times the last solved ones (at least
-        #: a tenth of the input flux)
+        #: a twentieth of the input flux)
         self.flux_guess = np.array([2.0 * 10.0 ** (-0.4 * (s.mag - self.zero_point))
                                     for s in self.sources])
         self.flux_floor = 0.05 * self.flux_guess
-        #: the fast render's per-source bounds (per unit flux) and tables of the last call
-        self.bounds = None
+        #: the bound (e-/s per pixel) of the last fast render of the sources' sum at the guessed
+        #: fluxes, and each source's profile tables
+        self.bound_sum = None
         self.tables = [None] * nsrc
         #: bound (e-/s per pixel) of the last fast model against the full sampling
         self.last_bound = None
@@ -292,7 +293,7 @@ def unit_images(lk, state, packs):
         render_pixels(tx, ty, ax, ay, dls[j:j + 1], p, lk.subsample, img.pixel_scale, out=row)
         if img.psf is not None:
             row[:] = convolve(row.reshape(img.shape), img.psf).ravel()
-    light.bounds = None
+    light.bound_sum = None
     return out
 
 
@@ -304,28 +305,38 @@ def _image_buffer(lk, k):
     return light.images
 
 
-def _fast_unit_images(lk, state, packs, which, flux):
-    """The fast render of the unit-flux images of the sources ``which`` into ``light.images``,
-    source k with its pixel tolerance divided by ``flux[k]`` (e-/s), and their bounds (per unit
-    flux) into ``light.bounds``."""
+def _fast_unit_images(lk, state, packs, flux):
+    """The unit-flux images of every source from one fast render of their sum at the fluxes
+    ``flux`` (e-/s, upper guesses), each source's light kept apart (``split``), into
+    ``light.images``; the bound (e-/s per pixel) of that render's sum into ``light.bound_sum``.
+
+    Source k's unit image is its row divided by ``flux[k]``, so at solved fluxes ``a`` the model
+    ``sum_k a_k U_k`` is within ``sum_k (a_k / F_k) b_k <= max_k(a_k / F_k) * bound_sum`` of
+    the full sampling, ``b_k`` the (unknown) share of source k in the summed bound."""
     from ..simulate import convolve
     light = lk._light
     out = _image_buffer(lk, len(packs))
-    if light.bounds is None or light.bounds.shape != out.shape:
-        light.bounds = np.zeros(out.shape)
     dls = np.asarray(state.dls_ds, dtype=float)
     img = lk.image
     ntab = lk._tables[1].shape[1] - 1
-    for j in which:
-        p = packs[j]
+    for j, p in enumerate(packs):
         if light.tables[j] is None or light.tables[j][0] is not p:
             light.tables[j] = (p, _fr.source_tables(p, ntab))
-        im, bd = lk._fast.image(lk, state.packs, dls, source=j, pack=p,
-                                tables=light.tables[j][1], tol_scale=1.0 / float(flux[j]))
+    f = np.asarray(flux, dtype=float)
+    subs = [SersicPack.stack([p], f[j:j + 1]) for j, p in enumerate(packs)]
+    stacked = SersicPack.stack(packs, f)
+    tabs = [light.tables[j][1] for j in range(len(packs))]
+    # (rmax, table, gsup, rtrunc, hsup, jump): the profile tables scale with the flux
+    tables = tuple(np.ascontiguousarray(np.concatenate(
+        [t[i] * (f[j] if i in (1, 2, 4, 5) else 1.0) for j, t in enumerate(tabs)]))
+        for i in range(6))
+    im, bd = lk._fast.image(lk, state.packs, dls, pack=stacked, tables=tables, split=subs)
+    for j in range(len(packs)):
+        row = im[j] / f[j]
         if img.psf is not None:
-            im = convolve(im.reshape(img.shape), img.psf).ravel()
-        out[j] = im
-        light.bounds[j] = bd
+            row = convolve(row.reshape(img.shape), img.psf).ravel()
+        out[j] = row
+    light.bound_sum = bd
     return out
 
 
@@ -352,28 +363,23 @@ def free_chi2(lk, state):
     if lk._fast is None or not all(k == "dpie" for k in state.packs):
         T = unit_images(lk, state, packs)
         return light.solve(T, lk._data, lk._inv_var, lk._used, light.model)
-    # the fast render: source k within tau sigma / (nsrc F_k) per unit flux, F_k an upper guess
-    # of its flux; after the solve, sum_k a_k bound_k <= tau sigma must hold at every pixel, else
-    # the guesses grow to the solved fluxes and the sources are rendered again (then the full
+    # the fast render of the sum at fluxes F_k (upper guesses), every source kept apart: after
+    # the solve, max_k(a_k / F_k) * bound <= tau sigma must hold at every pixel, else the
+    # guesses grow to the solved fluxes and the sources are rendered again (then the full
     # render, which has no error)
-    nsrc = len(packs)
     guess = light.flux_guess
-    which = range(nsrc)
     tol = lk._fast.tol
     for _ in range(3):
-        T = _fast_unit_images(lk, state, packs, which, nsrc * guess)
+        T = _fast_unit_images(lk, state, packs, guess)
         chi2 = light.solve(T, lk._data, lk._inv_var, lk._used, light.model)
         a = light.amplitudes
-        err = a @ light.bounds
-        if np.all(err <= tol * (1.0 + 1e-12)):
-            light.last_bound = err
+        ratio = float(np.max(a / guess))
+        if ratio <= 1.0 or np.all(ratio * light.bound_sum <= tol * (1.0 + 1e-12)):
+            light.last_bound = max(ratio, 0.0) * light.bound_sum
             guess[:] = np.maximum(1.5 * a, light.flux_floor)
             return chi2
         low = a > guess
-        if not low.any():
-            break
         guess[low] = 1.5 * a[low]
-        which = np.flatnonzero(low)
     T = unit_images(lk, state, packs)
     light.last_bound = None
     return light.solve(T, lk._data, lk._inv_var, lk._used, light.model)
