@@ -69,11 +69,22 @@ def test_nnls_positive_truth_and_zero_column():
 @pytest.fixture(scope="module")
 def toy():
     """A dPIE halo, two Sérsic sources at z = 2 and 3 and their noise-free 48 x 48 image."""
+    return _toy(48, 0.375)
+
+
+@pytest.fixture(scope="module")
+def toy_fine():
+    """The same lens on 96 x 96 pixels of 0.1": pixels small enough that the fast render
+    centre-samples and interpolates most of them (at 0.375" every lit pixel is exact)."""
+    return _toy(96, 0.1)
+
+
+def _toy(n, ps):
     mass = MassModel([DPIE("halo1", 0.0, 0.0, 0.3, 20.0, 2.0, 300.0, 600.0)], 0.3)
     src = [Sersic(0.4, 0.3, 23.0, 0.5, 1.5, 0.7, 30.0, 2.0),
            Sersic(-0.8, 0.5, 23.5, 0.4, 1.0, 0.6, -40.0, 3.0)]
-    noise = np.full((48, 48), 0.02)
-    lk0 = Pixelated(PixelImage(np.zeros((48, 48)), noise, 0.375), src, subsample=2,
+    noise = np.full((n, n), 0.02)
+    lk0 = Pixelated(PixelImage(np.zeros((n, n)), noise, ps), src, subsample=2,
                     method="full")
     m0 = Model(mass, [lk0], {})
     data = lk0.model_image(State({}, m0._dls_fixed, m0.fast.packs({}), m0.fast))
@@ -83,7 +94,7 @@ def toy():
         truth.update({f"source{k + 1}.{p}": getattr(s, p) for p in SHAPE})
     priors = {"halo1.x": Uniform(-3, 3), "halo1.y": Uniform(-3, 3), "halo1.e": Uniform(0, 0.9),
               "halo1.theta": Uniform(-30, 70), "halo1.sigma": Uniform(300, 900)}
-    return dict(mass=mass, src=src, image=PixelImage(data, noise, 0.375), truth=truth,
+    return dict(mass=mass, src=src, image=PixelImage(data, noise, ps), truth=truth,
                 priors=priors)
 
 
@@ -262,12 +273,14 @@ def test_fit_and_report_with_free_sources(run_dir):
     assert "fluxes solved linearly" in summary
 
 
-def test_fast_free_sources_within_tau_sigma_of_full(toy):
+@pytest.mark.parametrize("which", ["toy", "toy_fine"])
+def test_fast_free_sources_within_tau_sigma_of_full(request, which):
     """With free sources the default (fast) render gives every pixel of the model within its
     reported bound and within tau = 1e-3 sigma of the full s x s sampling at the same solved
     fluxes (the full unit images are an independent computation), at prior draws of the lens
     and the sources; the fluxes agree with the full render's own solution."""
     from curling.likelihoods._source_light import unit_images
+    toy = request.getfixturevalue(which)
     m, lk = _free_model(toy)
     mf = Model(toy["mass"], [Pixelated(toy["image"], toy["src"], subsample=2, free_sources=True,
                                        method="full")], toy["priors"])
@@ -288,28 +301,34 @@ def test_fast_free_sources_within_tau_sigma_of_full(toy):
         d = np.abs(fast - full)
         assert np.all(d <= bound * (1 + 1e-9) + 1e-14)
         assert np.all(bound <= 1e-3 * noise * (1 + 1e-9))
+        if which == "toy_fine":  # not all exact: the bound is at work
+            assert np.count_nonzero(bound) > 100
         lkf.model_image(st)
         np.testing.assert_allclose(lkf.source_fluxes, a, rtol=1e-4, atol=1e-9)
 
 
-def test_fast_free_sources_rerender_when_the_flux_guess_is_low(toy):
-    """Flux guesses far below the solved fluxes: the render's bound no longer covers the
-    solved model, so the sources are rendered again at grown guesses; the result is still
-    within its bound and within tau sigma of the full sampling."""
+@pytest.mark.parametrize("low", [0.02, 0.9])
+def test_fast_free_sources_when_the_flux_guess_is_low(toy_fine, low):
+    """Flux guesses below the solved fluxes: the render's bound no longer covers the solved
+    model everywhere, so those pixels take the exact sampling and the fluxes are solved again;
+    the result is still within its bound and within tau sigma of the full sampling."""
     from curling.likelihoods._source_light import unit_images
-    m, lk = _free_model(toy)
-    mf = Model(toy["mass"], [Pixelated(toy["image"], toy["src"], subsample=2, free_sources=True,
-                                       method="full")], toy["priors"])
+    m, lk = _free_model(toy_fine)
+    mf = Model(toy_fine["mass"], [Pixelated(toy_fine["image"], toy_fine["src"], subsample=2, free_sources=True,
+                                       method="full")], toy_fine["priors"])
     lkf = mf.likelihoods[0]
-    p = dict(zip(m.param_names, m.theta_from(toy["truth"])))
+    p = dict(zip(m.param_names, m.theta_from(toy_fine["truth"])))
     st = State(p, m._dls_fixed, m.fast.packs(p), m.fast)
     lk.model_image(st)
     a0 = lk.source_fluxes.copy()
-    lk._light.flux_guess[:] = 1e-3 * a0
+    lk._light.flux_guess[:] = low * a0
     fast = lk.model_image(st).ravel()
-    assert np.all(lk._light.flux_guess >= a0)  # grown past the solved fluxes
+    assert lk._light.last_n_patched > 0
+    assert np.all(lk._light.flux_guess >= a0)  # the next guesses: past the solved fluxes
     bound = lk.last_bound.ravel()
     full = lk.source_fluxes @ unit_images(lkf, st, lkf._light.unit_packs(p))
-    noise = toy["image"].noise.ravel()
+    noise = toy_fine["image"].noise.ravel()
     assert np.all(np.abs(fast - full) <= bound * (1 + 1e-9) + 1e-14)
     assert np.all(bound <= 1e-3 * noise * (1 + 1e-9))
+    lkf.model_image(st)
+    np.testing.assert_allclose(lk.source_fluxes, lkf.source_fluxes, rtol=1e-4, atol=1e-9)

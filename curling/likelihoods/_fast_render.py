@@ -178,6 +178,8 @@ class FastRender:
         self.xc0, self.yc0 = float(xc[0]), float(yc[0])
         X, Y = np.meshgrid(xc, yc)
         self.centres = context.fast.at(X.ravel(), Y.ravel())
+        #: the fixed part at every sub-pixel
+        self._cc = cache
         c = self.centres
         dax = cache.ax0.reshape(-1, nsub) - c.ax0[:, None]
         day = cache.ay0.reshape(-1, nsub) - c.ay0[:, None]
@@ -500,22 +502,39 @@ class FastRender:
                 n_fine = int(fine.size)
                 idx = idx[~ok]
         if idx.size:
-            nsub = self.s * self.s
-            sub = (idx[:, None] * nsub + self.offsets[None, :]).ravel()
-            tx = cc.x[sub]
-            ty = cc.y[sub]
-            ax = cc.ax0[sub]
-            ay = cc.ay0[sub]
-            if free:
-                add_deflection(packs, tx, ty, ax, ay)
             bound[idx] = 0.0
-            _sample_into(out, idx, tx, ty, ax, ay, dls, split or p, self.s, self.ps,
-                         bool(split))
+            self.exact_pixels(packs, idx, dls, split or p, bool(split), out)
         self.last_n_fine = n_fine
         self.last_n_tiles = int(tlist.size)
         self.last_n_exact = int(idx.size)
         self.last_n_busy = int(np.count_nonzero(busy))
         return (out if split else out[0]), bound
+
+    def exact_pixels(self, packs, pix, dls, pack, split, out):
+        """``out[:, pix]``: the pixels ``pix`` sampled s x s with the exact deflection (the full
+        render's values there).
+
+        Parameters
+        ----------
+        packs : mapping
+            The free lens components (``state.packs``).
+        pix : 1-D int array
+            Flat pixel indices.
+        dls : 1-D array (nsrc,)
+        pack : SersicPack, or list of single-source SersicPack with ``split``
+        split : bool
+            One row of ``out`` per source (else their sum into row 0).
+        out : 2-D float64 array (nrow, npix), e-/s per pixel
+        """
+        cc = self._cc
+        nsub = self.s * self.s
+        sub = (pix[:, None] * nsub + self.offsets[None, :]).ravel()
+        tx, ty = cc.x[sub], cc.y[sub]
+        ax, ay = cc.ax0[sub], cc.ay0[sub]
+        rows = packs.get("dpie") if packs else None
+        if rows is not None and rows[0].size:
+            add_deflection(packs, tx, ty, ax, ay)
+        _sample_into(out, pix, tx, ty, ax, ay, dls, pack, self.s, self.ps, split)
 
     def _fine_sample(self, packs, pix, cc, out, dls, p, split):
         """Sample the pixels ``pix`` s x s with the free deflection interpolated from the fine

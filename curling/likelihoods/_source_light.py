@@ -153,7 +153,8 @@ class SourceLight:
         #: the fluxes (e-/s) solved in the last call
         self.amplitudes = np.zeros(nsrc)
         #: upper guesses of the fluxes (e-/s) that set the fast render's tolerance per unit
-        #: flux: twice the input fluxes at first, then 1.5 times the last solved ones (at least
+        #: flux: twice the input fluxes at first, then :data:`GUESS_FACTOR` times the last solved
+        #: ones (at least
         #: a twentieth of the input flux)
         self.flux_guess = np.array([2.0 * 10.0 ** (-0.4 * (s.mag - self.zero_point))
                                     for s in self.sources])
@@ -162,6 +163,8 @@ class SourceLight:
         #: fluxes, and each source's profile tables
         self.bound_sum = None
         self.tables = [None] * nsrc
+        #: pixels of the last call given the exact sampling after the solve (0: none)
+        self.last_n_patched = 0
         #: bound (e-/s per pixel) of the last fast model against the full sampling
         self.last_bound = None
 
@@ -340,6 +343,10 @@ def _fast_unit_images(lk, state, packs, flux):
     return out
 
 
+#: the flux guesses of the next call: this times the solved fluxes
+GUESS_FACTOR = 1.2
+
+
 def free_chi2(lk, state):
     """The pixel chi2 at ``state`` with the fluxes solved (``inf`` outside the sources' domain).
 
@@ -364,22 +371,36 @@ def free_chi2(lk, state):
         T = unit_images(lk, state, packs)
         return light.solve(T, lk._data, lk._inv_var, lk._used, light.model)
     # the fast render of the sum at fluxes F_k (upper guesses), every source kept apart: after
-    # the solve, max_k(a_k / F_k) * bound <= tau sigma must hold at every pixel, else the
-    # guesses grow to the solved fluxes and the sources are rendered again (then the full
-    # render, which has no error)
+    # the solve, max_k(a_k / F_k) * bound <= tau sigma must hold at every pixel; where it does
+    # not, those pixels take the exact s x s sampling (bound 0) and the fluxes are solved again
+    # (without a PSF; with one, the guesses grow and the sum is rendered again); after three
+    # rounds the full render, which has no error
     guess = light.flux_guess
     tol = lk._fast.tol
+    psf = lk.image.psf is not None
+    light.last_n_patched = 0
+    fresh = True
     for _ in range(3):
-        T = _fast_unit_images(lk, state, packs, guess)
+        if fresh:
+            T = _fast_unit_images(lk, state, packs, guess)
+            bound = light.bound_sum
         chi2 = light.solve(T, lk._data, lk._inv_var, lk._used, light.model)
         a = light.amplitudes
-        ratio = float(np.max(a / guess))
-        if ratio <= 1.0 or np.all(ratio * light.bound_sum <= tol * (1.0 + 1e-12)):
-            light.last_bound = max(ratio, 0.0) * light.bound_sum
-            guess[:] = np.maximum(1.5 * a, light.flux_floor)
+        ratio = max(float(np.max(a / guess)), 0.0)
+        bad = None if ratio <= 1.0 else np.flatnonzero(ratio * bound > tol * (1.0 + 1e-12))
+        if bad is None or bad.size == 0:
+            light.last_bound = ratio * bound
+            guess[:] = np.maximum(GUESS_FACTOR * a, light.flux_floor)
             return chi2
-        low = a > guess
-        guess[low] = 1.5 * a[low]
+        if psf:
+            low = a > guess
+            guess[low] = GUESS_FACTOR * a[low]
+            continue
+        lk._fast.exact_pixels(state.packs, bad, np.asarray(state.dls_ds, dtype=float), packs,
+                              True, T)
+        bound[bad] = 0.0
+        light.last_n_patched = int(bad.size)
+        fresh = False
     T = unit_images(lk, state, packs)
     light.last_bound = None
     return light.solve(T, lk._data, lk._inv_var, lk._used, light.model)
