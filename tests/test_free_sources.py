@@ -314,8 +314,9 @@ def test_fast_free_sources_when_the_flux_guess_is_low(toy_fine, low):
     the result is still within its bound and within tau sigma of the full sampling."""
     from curling.likelihoods._source_light import unit_images
     m, lk = _free_model(toy_fine)
-    mf = Model(toy_fine["mass"], [Pixelated(toy_fine["image"], toy_fine["src"], subsample=2, free_sources=True,
-                                       method="full")], toy_fine["priors"])
+    toy = toy_fine
+    mf = Model(toy["mass"], [Pixelated(toy["image"], toy["src"], subsample=2, free_sources=True,
+                                       method="full")], toy["priors"])
     lkf = mf.likelihoods[0]
     p = dict(zip(m.param_names, m.theta_from(toy_fine["truth"])))
     st = State(p, m._dls_fixed, m.fast.packs(p), m.fast)
