@@ -234,6 +234,7 @@ def test_unlit_tiles_are_empty_and_cost_nothing(cluster):
     ml = Model(cluster.mass, [lit], pri)
     lit.model_image(_state(ml, lit, th))
     assert 0 < lit._fast.last_n_empty_tiles < lit._fast.ntiles
+    assert lit._fast.last_n_const_tiles > 0  # the faint wings: constant tiles are exercised
 
 
 @pytest.mark.slow

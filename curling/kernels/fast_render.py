@@ -7,6 +7,8 @@ exact ray at its reference pixel and bounds of the free deflection on the block,
 
 * **empty** (state 0): no sub-pixel of the block can see more than ``tol`` of light (the largest
   light any source has on the disc that holds the block's rays), so its pixels are 0;
+* **constant** (state 3): the light of every source varies by at most ``2 tol`` (summed) over
+  that disc, so every pixel takes the middle of the range, with half the range as its bound;
 * **passed** (state 1): every pixel of the block may take the light at its centre;
 * **per pixel** (state 2): each pixel gets its own bound.
 
@@ -29,11 +31,13 @@ from ._jit import ijit, jit, jit_fma, pjit, pjit_fma
 from .interp import _w4
 from .sersic import NTASK, _radius_range, _scratch, _sources_chunk, _tab_index
 
-__all__ = ["classify_blocks", "render_blocks", "mark_nodes", "mark_fine", "EMPTY", "PASSED", "PER_PIXEL"]
+__all__ = ["classify_blocks", "render_blocks", "mark_nodes", "mark_fine", "EMPTY", "PASSED", "PER_PIXEL",
+           "CONSTANT"]
 
 EMPTY = 0
 PASSED = 1
 PER_PIXEL = 2
+CONSTANT = 3
 
 #: samples per chunk of the Sérsic evaluations inside a block
 _CH = 1024
@@ -60,7 +64,7 @@ def _bracket(rlo, rhi, rm, rt, ntab, table, gsup, hsup, k):
 @pjit
 def classify_blocks(bx, by, axr, ayr, brad, bspread, bmfix, bc2, btol, blk_m1, blk_m2, blk_e, h,
                     q2, q4, dlsds, x0, y0, cos_p, sin_p, inv_q, rcore, rmax, table, gsup, hsup,
-                    rtrunc, area, bstate, bbound):
+                    rtrunc, area, bstate, bbound, bval):
     """State and common bound of each block (module docstring).
 
     Block b has its reference point ``theta_B = (bx, by)[b]`` (a pixel centre) with the exact
@@ -73,6 +77,11 @@ def classify_blocks(bx, by, axr, ayr, brad, bspread, bmfix, bc2, btol, blk_m1, b
 
     * Empty: ``area sum_k up_k <= btol`` with ``up_k`` the largest light of source k over the
       disc ``rho0`` (0 beyond the truncation): the pixels are 0 and ``bbound = area sum_k up_k``.
+    * Constant: ``area sum_k (up_k - low_k) / 2 <= btol`` with ``low_k`` the smallest light of
+      source k over the disc ``rho0``: every pixel's value (the mean of the light at its exact
+      sub-pixel rays, all in the disc) lies in ``area [low_k, up_k]`` for each source, so the
+      pixel takes ``bval[k] = area (up_k + low_k) / 2`` of source k and ``bbound = area sum_k
+      (up_k - low_k) / 2``.
     * Passed: the centre-sample bound of every pixel, with each pixel quantity replaced by its
       block maximum (``||1 - f J_n|| <= 1 + f M1``, ``W <= ((1 + f M1) sqrt(q2) + f
       sqrt(c2))^2``, distance to the nearest node ``<= h/sqrt(2)``) and the profile bounds taken
@@ -105,6 +114,8 @@ def classify_blocks(bx, by, axr, ayr, brad, bspread, bmfix, bc2, btol, blk_m1, b
     area : float, arcsec^2
     bstate : 1-D uint8 array (nblocks,) (written)
     bbound : 1-D float64 array (nblocks,), e-/s per pixel (written)
+    bval : 2-D float64 array (nsrc, nblocks), e-/s per pixel (written)
+        Each source's pixel value in constant blocks (0 elsewhere).
     """
     nsrc = x0.size
     ntab = table.shape[1] - 1
@@ -118,6 +129,7 @@ def classify_blocks(bx, by, axr, ayr, brad, bspread, bmfix, bc2, btol, blk_m1, b
         ty = by[bi]
         vmax = 0.0
         vsum = 0.0
+        vhalf = 0.0
         for k in range(nsrc):
             f = dlsds[k]
             md = 1.0 + f * m1
@@ -127,10 +139,13 @@ def classify_blocks(bx, by, axr, ayr, brad, bspread, bmfix, bc2, btol, blk_m1, b
             rc, rlo, rhi = _radius_range(tx, ty, f, axr[bi], ayr[bi], x0[k], y0[k], cos_p[k],
                                          sin_p[k], inv_q[k], rho)
             rlo0 = max(0.0, rc - rho0 * inv_q[k])
+            bval[k, bi] = 0.0
             if rlo0 < rt:
-                il = _tab_index(rlo0, rmax[k], ntab) - 1.0
-                il = min(max(il, 0.0), float(ntab))
-                vmax += table[k, int(il)]
+                up0, low0, _g, _h = _bracket(rlo0, rc + rho0 * inv_q[k], rmax[k], rt, ntab,
+                                             table, gsup, hsup, k)
+                vmax += up0
+                vhalf += 0.5 * (up0 - low0)
+                bval[k, bi] = area * 0.5 * (up0 + low0)
             if rlo >= rt:
                 continue
             up, low, gs, hs = _bracket(rlo, rhi, rmax[k], rt, ntab, table, gsup, hsup, k)
@@ -146,9 +161,15 @@ def classify_blocks(bx, by, axr, ayr, brad, bspread, bmfix, bc2, btol, blk_m1, b
             vsum += v
         ve = area * vmax * (1.0 + 1e-9)
         vb = area * vsum * (1.0 + 1e-9)
+        vc = area * vhalf * (1.0 + 1e-9)
         if ve <= btol[bi]:
             bstate[bi] = EMPTY
             bbound[bi] = ve
+            for k in range(nsrc):
+                bval[k, bi] = 0.0
+        elif vc <= btol[bi]:
+            bstate[bi] = CONSTANT
+            bbound[bi] = vc
         elif vb <= btol[bi]:
             bstate[bi] = PASSED
             bbound[bi] = vb
@@ -205,7 +226,7 @@ def render_blocks(bstate, bbound, bexact, nx, ny, bsize, nbx, xc0, yc0, ps, cax0
                   gx, gy, gx0, gy0, h, hxx, hxy, hyy, spread, mfix, sxx, sxy, syy, c2, dmax, q2, q4,
                   blk_m2, blk_e, blk_es, sub_x, sub_y, sub_ax0, sub_ay0, nsub, dlsds, x0, y0, cos_p, sin_p,
                   inv_q, inv_re2, c, b, amp, u_trunc, u_core, cap0, cap1, rcore, rmax, table, gsup,
-                  hsup, rtrunc, jump, tol, area, out, busy, bound, split):
+                  hsup, rtrunc, jump, tol, area, out, busy, bound, split, bval):
     """Render the pixels of the non-empty blocks (module docstring), row by row.
 
     Pixel p has centre theta_c and sub-pixels ``theta_j = theta_c + delta_j``; the exact
@@ -305,6 +326,8 @@ def render_blocks(bstate, bbound, bexact, nx, ny, bsize, nbx, xc0, yc0, ps, cax0
     busy : 1-D uint8 array (npix,) (written in the non-empty blocks)
     split : bool
         Write each source's light to its own row of ``out``.
+    bval : 2-D float64 array (nsrc, nblocks), e-/s per pixel
+        From :func:`classify_blocks`: the pixel values of the constant blocks.
     """
     ntask = min(ny, NTASK)
     nsrc = x0.size
@@ -348,7 +371,7 @@ def render_blocks(bstate, bbound, bexact, nx, ny, bsize, nbx, xc0, yc0, ps, cax0
                         table, gsup, hsup, rtrunc, jump, tol, area, out, busy, bound, u, ubits,
                         ebuf, mbits, mf, pa, k1bits, k1f, pb, k2bits, k2f, accs, tx, ty, ax, ay,
                         colx, coly, colsx, colsy, jl, pl, bl, vs, bb, rlo, rhi, ld2, lin, ilo, ihi,
-                        split)
+                        split, bval)
 
 
 @jit_fma
@@ -377,16 +400,31 @@ def _render_row(i, bstate, bbound, bexact, nx, bsize, nbx, xc0, yc0, ps, cax0, c
                x0, y0, cos_p, sin_p, inv_q, inv_re2, c, b, amp, u_trunc, u_core, cap0, cap1,
                rcore, rmax, table, gsup, hsup, rtrunc, jump, tol, area, out, busy, bound, u,
                ubits, ebuf, mbits, mf, pa, k1bits, k1f, pb, k2bits, k2f, accs, tx, ty, ax, ay,
-               colx, coly, colsx, colsy, jl, pl, bl, vs, bb, rlo, rhi, ld2, lin, ilo, ihi, split):
+               colx, coly, colsx, colsy, jl, pl, bl, vs, bb, rlo, rhi, ld2, lin, ilo, ihi, split,
+               bval):
     """One row of :func:`render_blocks` (scratch arrays from the caller; ``accs`` one row per
     row of ``out``)."""
     ngroup = out.shape[0]
     brow = (i // bsize) * nbx
     yrow = yc0 + i * ps
-    # the row's pixels in non-empty blocks
+    # the row's pixels in constant blocks take their values; those of the others (not empty) are
+    # listed
     n = 0
+    p0 = i * nx
+    nsrc_ = x0.size
     for j in range(nx):
-        if bstate[brow + j // bsize] != EMPTY:
+        blk = brow + j // bsize
+        st = bstate[blk]
+        if st == CONSTANT:
+            if split:
+                for g in range(ngroup):
+                    out[g, p0 + j] = bval[g, blk]
+            else:
+                tot = 0.0
+                for k in range(nsrc_):
+                    tot += bval[k, blk]
+                out[0, p0 + j] = tot
+        elif st != EMPTY:
             jl[n] = j
             n += 1
     if n == 0:
@@ -401,7 +439,6 @@ def _render_row(i, bstate, bbound, bexact, nx, bsize, nbx, xc0, yc0, ps, cax0, c
             + wy3 * gx[r + 3, col]
         coly[col] = wy0 * gy[r, col] + wy1 * gy[r + 1, col] + wy2 * gy[r + 2, col] \
             + wy3 * gy[r + 3, col]
-    p0 = i * nx
     for t in range(n):
         j = jl[t]
         p = p0 + j

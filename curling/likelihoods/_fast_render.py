@@ -34,6 +34,7 @@ from ..kernels import dpie_bounds as _db
 from ..kernels import interp as _ki
 from ..kernels import sersic_tables as _kt
 from ..kernels.fast_render import (
+    CONSTANT,
     EMPTY,
     PASSED,
     PER_PIXEL,
@@ -436,13 +437,17 @@ class FastRender:
         tbad = bad[self.tile_blk]
         state = np.empty(nt, dtype=np.uint8)
         tbound = np.empty(nt)
+        tval = np.empty((len(p), nt))
         classify_blocks(self.tx, self.ty, axr, ayr, self.trad, self.tspread, self.tmfix, self.tc2,
                         ttol, m1, m2, err, self.h, self.q2, self.q4, dls, p.x0, p.y0, p.cos_p,
                         p.sin_p, p.inv_q, float(p.core), rmax, table, gsup, hsup, rtrunc,
-                        self.ps * self.ps, state, tbound)
-        live = state != EMPTY
+                        self.ps * self.ps, state, tbound, tval)
+        # the tiles whose pixels are computed (neither empty nor constant)
+        live = (state == PASSED) | (state == PER_PIXEL)
         tlist = np.flatnonzero(live)
-        self.last_n_empty_tiles = int(nt - tlist.size)
+        nconst = int(np.count_nonzero(state == CONSTANT))
+        self.last_n_const_tiles = nconst
+        self.last_n_empty_tiles = int(nt - tlist.size - nconst)
         self.last_n_pass_tiles = int((state == PASSED).sum())
         self.last_interp_error = float(err[live].max()) if tlist.size else 0.0
         self.last_n_nodes = 0
@@ -474,7 +479,7 @@ class FastRender:
             axc, ayc = c.ax0.copy(), c.ay0.copy()
             texact[:] = 1
         cc = lk._cache
-        if tlist.size:
+        if tlist.size or nconst:
             render_blocks(state, tbound, texact, nx, ny, self.tile, self.ntx, self.xc0,
                           self.yc0, self.ps, c.ax0, c.ay0, axc, ayc, gx, gy, self.gx0, self.gy0,
                           self.h, hxx, hxy, hyy, self.spread, self.mfix, self.sxx, self.sxy,
@@ -482,7 +487,7 @@ class FastRender:
                           np.ascontiguousarray(self._memo["err_s"]), cc.x, cc.y,
                           cc.ax0, cc.ay0, self.s * self.s, dls, *p.kernel_args(), float(p.core),
                           rmax, table, gsup, hsup, rtrunc, jump, tol, self.ps * self.ps, out,
-                          busy, bound, bool(split))
+                          busy, bound, bool(split), tval)
         idx = np.flatnonzero(busy == 1)
         n_fine = 0
         if idx.size and free and lk.interpolate:
