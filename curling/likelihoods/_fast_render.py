@@ -35,7 +35,6 @@ from ..kernels import interp as _ki
 from ..kernels import sersic_tables as _kt
 from ..kernels.fast_render import (
     CONSTANT,
-    EMPTY,
     PASSED,
     PER_PIXEL,
     classify_blocks,
