@@ -307,12 +307,16 @@ def test_fast_free_sources_within_tau_sigma_of_full(request, which):
         np.testing.assert_allclose(lkf.source_fluxes, a, rtol=1e-4, atol=1e-9)
 
 
-@pytest.mark.parametrize("low", [0.02, 0.9])
-def test_fast_free_sources_when_the_flux_guess_is_low(toy_fine, low):
+@pytest.mark.parametrize("low, patch_max", [(0.02, None), (0.9, None), (0.9, 1.0)])
+def test_fast_free_sources_when_the_flux_guess_is_low(toy_fine, low, patch_max, monkeypatch):
     """Flux guesses below the solved fluxes: the render's bound no longer covers the solved
-    model everywhere, so those pixels take the exact sampling and the fluxes are solved again;
-    the result is still within its bound and within tau sigma of the full sampling."""
+    model everywhere, so those pixels take the exact sampling (a few) or the sum is rendered
+    again at grown guesses (many) and the fluxes are solved again; the result is still within
+    its bound and within tau sigma of the full sampling."""
+    from curling.likelihoods import _source_light
     from curling.likelihoods._source_light import unit_images
+    if patch_max is not None:  # every failing pixel patched, none rendered again
+        monkeypatch.setattr(_source_light, "PATCH_MAX", patch_max)
     m, lk = _free_model(toy_fine)
     toy = toy_fine
     mf = Model(toy["mass"], [Pixelated(toy["image"], toy["src"], subsample=2, free_sources=True,
@@ -324,7 +328,13 @@ def test_fast_free_sources_when_the_flux_guess_is_low(toy_fine, low):
     a0 = lk.source_fluxes.copy()
     lk._light.flux_guess[:] = low * a0
     fast = lk.model_image(st).ravel()
-    assert lk._light.last_n_patched > 0
+    light = lk._light
+    # far too low: rendered again at grown guesses; a little low: a few pixels patched (or again)
+    if patch_max is not None:
+        assert light.last_n_patched > 0 and light.last_n_renders == 1
+    else:
+        assert light.last_n_renders > 1 if low < 0.1 else (light.last_n_patched > 0
+                                                           or light.last_n_renders > 1)
     assert np.all(lk._light.flux_guess >= a0)  # the next guesses: past the solved fluxes
     bound = lk.last_bound.ravel()
     full = lk.source_fluxes @ unit_images(lkf, st, lkf._light.unit_packs(p))

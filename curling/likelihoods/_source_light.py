@@ -154,7 +154,7 @@ class SourceLight:
         self.amplitudes = np.zeros(nsrc)
         #: upper guesses of the fluxes (e-/s) that set the fast render's tolerance per unit
         #: flux: twice the input fluxes at first, then :data:`GUESS_FACTOR` times the last solved
-        #: ones (at least
+        #: ones or :data:`GUESS_DECAY` times the last guesses, whichever is larger (at least
         #: a twentieth of the input flux)
         self.flux_guess = np.array([2.0 * 10.0 ** (-0.4 * (s.mag - self.zero_point))
                                     for s in self.sources])
@@ -163,8 +163,10 @@ class SourceLight:
         #: fluxes, and each source's profile tables
         self.bound_sum = None
         self.tables = [None] * nsrc
-        #: pixels of the last call given the exact sampling after the solve (0: none)
+        #: pixels of the last call given the exact sampling after the solve (0: none), and the
+        #: fast renders of the last call (1 unless the guesses had to grow)
         self.last_n_patched = 0
+        self.last_n_renders = 0
         #: bound (e-/s per pixel) of the last fast model against the full sampling
         self.last_bound = None
 
@@ -344,7 +346,18 @@ def _fast_unit_images(lk, state, packs, flux):
 
 
 #: the flux guesses of the next call: this times the solved fluxes
-GUESS_FACTOR = 1.2
+GUESS_FACTOR = 1.5
+#: ... and at least this times the last guesses (an envelope of the fluxes over recent calls)
+GUESS_DECAY = 0.9
+#: at most this fraction of the rendered pixels is patched with the exact sampling after a
+#: solve; beyond it the sum is rendered again at grown guesses
+PATCH_MAX = 0.02
+
+
+def bad_limit(lk):
+    """The number of pixels the fast render computed in the last call (not empty)."""
+    f = lk._fast
+    return max(1, (f.ntiles - f.last_n_empty_tiles) * f.tile * f.tile)
 
 
 def free_chi2(lk, state):
@@ -379,22 +392,27 @@ def free_chi2(lk, state):
     tol = lk._fast.tol
     psf = lk.image.psf is not None
     light.last_n_patched = 0
+    light.last_n_renders = 0
     fresh = True
     for _ in range(3):
         if fresh:
             T = _fast_unit_images(lk, state, packs, guess)
             bound = light.bound_sum
+            light.last_n_renders += 1
         chi2 = light.solve(T, lk._data, lk._inv_var, lk._used, light.model)
         a = light.amplitudes
         ratio = max(float(np.max(a / guess)), 0.0)
         bad = None if ratio <= 1.0 else np.flatnonzero(ratio * bound > tol * (1.0 + 1e-12))
         if bad is None or bad.size == 0:
             light.last_bound = ratio * bound
-            guess[:] = np.maximum(GUESS_FACTOR * a, light.flux_floor)
+            guess[:] = np.maximum(np.maximum(GUESS_FACTOR * a, GUESS_DECAY * guess),
+                                  light.flux_floor)
             return chi2
-        if psf:
+        if psf or bad.size > PATCH_MAX * bad_limit(lk):
+            # many pixels (or a PSF): render the sum again at grown guesses
             low = a > guess
             guess[low] = GUESS_FACTOR * a[low]
+            fresh = True
             continue
         lk._fast.exact_pixels(state.packs, bad, np.asarray(state.dls_ds, dtype=float), packs,
                               True, T)
