@@ -9,9 +9,12 @@ prior draw (a draw that loses an observed image). :func:`search` finds the mode 
    differential_evolution``) on the presearch posterior inside the prior bounds, its population
    started from the best draws;
 3. **local**: Nelder-Mead (adaptive simplex) on the presearch posterior from the global best;
-4. **target**: Nelder-Mead restarts on the requested model's own posterior, from the best
-   presearch points where it is finite (skipped when the model is the presearch);
-5. **curvature**: the Hessian of ``log_prob`` at the mode by central finite differences in
+4. **intermediate** (one stage per further presearch model, e.g. the image-plane likelihood
+   of the same images before a pixelated fit): Nelder-Mead restarts on that model's posterior
+   from the best points of the stage before where it is finite;
+5. **target**: Nelder-Mead restarts on the requested model's own posterior, from the best
+   points of the stage before where it is finite (skipped when the model is the presearch);
+6. **curvature**: the Hessian of ``log_prob`` at the mode by central finite differences in
    prior-scaled coordinates; its inverse (eigenvalues bounded) is the covariance from which
    :meth:`SearchResult.walkers` draws the starting positions of MCMC walkers.
 
@@ -23,7 +26,14 @@ processes that later sample the model. Progress lines (``out``) are printed at l
 
     from curling.search import search
     found = search(model, presearch=source_plane_model, seed=1)
-    res = model.sample("emcee", start=found.walkers(32, seed=1))
+    res = model.sample("emcee", start=found.walkers(32, model, seed=1))
+
+A narrow posterior whose mode the cheap presearch does not locate well (the pixelated
+likelihood: its mode lies tens of image-plane curvature widths from the source-plane or
+image-plane optimum, inside a basin far narrower than the prior) is reached through a chain of
+presearch models, cheapest first (docs/sampling.md, "The pixelated likelihood")::
+
+    found = search(pixelated_model, presearch=[source_plane_model, image_plane_model], seed=1)
 """
 from __future__ import annotations
 
@@ -219,10 +229,12 @@ def search(model: Any, presearch: Any = None, *, seed: int = 0, ndraw: int | Non
     ----------
     model : Model
         The model to start (``log_prob``, ``prior_transform``, ``param_names``).
-    presearch : Model, optional
+    presearch : Model or sequence of Model, optional
         A model of the same parameters (by name) whose likelihood is finite almost everywhere,
         used by the first three stages, e.g. the source-plane likelihood of the same images.
-        Default: ``model`` itself (then the target stage is skipped).
+        A sequence (cheapest first): its first model runs the first three stages, each further
+        one an intermediate Nelder-Mead stage (e.g. ``[source_plane, image_plane]`` before a
+        pixelated fit). Default: ``model`` itself (then the target stage is skipped).
     seed : int
         Seeds every stage (the result depends on it only).
     ndraw : int, optional
@@ -234,12 +246,13 @@ def search(model: Any, presearch: Any = None, *, seed: int = 0, ndraw: int | Non
     local_maxiter : int, optional
         Nelder-Mead iterations per local run (default ``400 * ndim``).
     restarts : int
-        Nelder-Mead runs of stage 4, from the best distinct presearch points where the model is
-        finite (default 1: on the mock clusters more runs ended at the same mode).
+        Nelder-Mead runs of the intermediate and target stages, from the best distinct points of
+        the stage before where the stage's model is finite (default 1: on the mock clusters more
+        runs ended at the same mode).
     target_maxiter : int, optional
-        Nelder-Mead iterations per run of stage 4 (default ``local_maxiter``): a budget for an
-        expensive likelihood (the pixelated one costs ~50 ms a call); the sampler's burn-in
-        finishes the climb.
+        Nelder-Mead iterations per run of the target stage (default ``local_maxiter``; the
+        intermediate stages use ``local_maxiter``): a budget for an expensive likelihood (the
+        pixelated one costs 15-30 ms a call); the sampler's burn-in finishes the climb.
     out : callable(str), optional
         Where progress lines go (default ``print``); None is quiet.
     every : float
@@ -253,12 +266,17 @@ def search(model: Any, presearch: Any = None, *, seed: int = 0, ndraw: int | Non
     ------
     SearchError
         When the model's ``log_prob`` is ``-inf`` at every point the presearch proposes.
+    TypeError
+        When ``presearch`` is neither a model nor a non-empty sequence of models.
     """
     from scipy import optimize
 
     names, ndim = check_model(model, need=("log_prob", "prior_transform"))
-    pre = model if presearch is None else presearch
+    chain = _presearch_chain(presearch, model)
+    pre = chain[0]
     pnames, pdim = check_model(pre, need=("log_prob", "prior_transform"))
+    for m in chain[1:]:
+        check_model(m, need=("log_prob", "prior_transform"))
     seed = resolve_seed(seed, _OWNER)
     ndraw = positive_int("ndraw", ndraw, _OWNER, 1, allow_none=True) or max(2000, 200 * pdim)
     popsize = positive_int("popsize", popsize, _OWNER, 2)
@@ -269,7 +287,11 @@ def search(model: Any, presearch: Any = None, *, seed: int = 0, ndraw: int | Non
     target_maxiter = positive_int("target_maxiter", target_maxiter, _OWNER, 1,
                                   allow_none=True) or local_maxiter
     same = pre is model
-    nstage = 4 if same else 5
+    # the climbs after the presearch's own three stages: the intermediate models, then the target
+    climbs = [(m, "intermediate", local_maxiter) for m in chain[1:]]
+    if not same:
+        climbs.append((model, "target", target_maxiter))
+    nstage = 4 + len(climbs)
     prog = _Progress(out, float(every), nstage)
     t_all = time.perf_counter()
     stages = []
@@ -331,59 +353,82 @@ def search(model: Any, presearch: Any = None, *, seed: int = 0, ndraw: int | Non
     _stage(stages, "local", f_pre.ncall - n0, prog, -f_best)
     prog.line(3, "local (presearch)", f"best log_prob {-f_best:.4g}", force=True)
 
+    # 4, 5. Nelder-Mead climbs on the intermediate models, then on the model's own posterior,
+    # each from the best points of the stage before where its model is finite
+    theta, lp = x_pre, -f_best
+    cand_names = list(pnames)
+    cands = [x_pre] + [pop[i] for i in np.argsort(pop_f, kind="stable")]
+    f_model = f_pre
+    k = 3
+    for m, label, budget in climbs:
+        k += 1
+        prog.start_stage()
+        mnames = list(m.param_names)
+        fill = np.asarray(m.prior_transform(np.full(len(mnames), 0.5)), dtype=float)
+        fm = _Counted(m, mnames, fill)
+        rng = np.random.default_rng([seed, 13] if label == "target" else [seed, 13, k])
+        theta, lp, nrun = _climb(fm, m, cands, cand_names, restarts, budget, prog, k, label, rng)
+        _stage(stages, label, fm.ncall, prog, lp)
+        prog.line(k, label, f"{nrun} run(s), best log_prob {lp:.4g}", force=True)
+        # the next climb starts from this one's best, then from the presearch's population
+        cands = [theta] + [_to_model(c, cand_names, mnames, fill) for c in cands[1:]]
+        cand_names = mnames
+        f_model = fm
     if same:
-        theta = x_pre
         lp = float(f_pre.lp(theta))
         stages[-1]["ncall"] += 1
-        ncall_model = 0
-        f_model = f_pre
-        k_curv = 4
-    else:
-        # 4. the model's own posterior, from the best presearch points where it is finite
-        prog.start_stage()
-        f_model = _Counted(model, list(names), fill_model)
-        cand = [x_pre] + [pop[i] for i in np.argsort(pop_f, kind="stable")]
-        starts = []
-        for c in cand:
-            t = _to_model(c, pnames, names, fill_model)
-            if any(np.allclose(t, s, rtol=0, atol=1e-9 * (1 + np.abs(s)).max()) for s in starts):
-                continue
-            if f_model.lp(t) > -math.inf:
-                starts.append(t)
-            if len(starts) >= restarts:
-                break
-        if not starts:
-            starts = _rescue(f_model, _to_model(x_pre, pnames, names, fill_model), model,
-                             np.random.default_rng([seed, 13]))
-        mb = _bounds(model)
-        best_t, best_f = None, math.inf
-        for r, s in enumerate(starts):
-            x, fv = _nelder_mead(f_model, s, mb, target_maxiter, prog, 4,
-                                 f"model, run {r + 1}/{len(starts)}")
-            if fv < best_f:
-                best_t, best_f = x, fv
-        theta, lp = best_t, -best_f
-        ncall_model = f_model.ncall
-        _stage(stages, "target", ncall_model, prog, lp)
-        prog.line(4, "model", f"{len(starts)} run(s), best log_prob {lp:.4g}", force=True)
-        k_curv = 5
-        f_model.fill = fill_model
-        f_model.idx = list(range(ndim))
 
-    # 5. the local curvature of the model's posterior
+    # 6. the local curvature of the model's posterior
     prog.start_stage()
-    n0 = f_model.ncall if not same else f_pre.ncall
     fm = f_model if not same else _Counted(model, list(names), fill_model)
-    if same:
-        fm.idx = list(range(ndim))
+    n0 = fm.ncall
     cov = _curvature_cov(fm, theta, _bounds(model))
-    ncurv = fm.ncall - (n0 if not same else 0)
+    ncurv = fm.ncall - n0
     _stage(stages, "curvature", ncurv, prog, lp)
-    prog.line(k_curv, "curvature", f"{ncurv} calls", force=True)
+    prog.line(nstage, "curvature", f"{ncurv} calls", force=True)
     ncall = sum(s["ncall"] for s in stages)
     return SearchResult(param_names=tuple(names), theta=np.asarray(theta, dtype=float),
                         log_prob=float(lp), cov=cov, stages=stages, ncall=int(ncall),
                         seconds=time.perf_counter() - t_all, seed=seed)
+
+
+def _presearch_chain(presearch, model):
+    """The presearch models as a list (cheapest first; ``[model]`` when None)."""
+    if presearch is None:
+        return [model]
+    if isinstance(presearch, (list, tuple)):
+        chain = list(presearch)
+        if not chain:
+            raise TypeError(f"{_OWNER}: presearch must be a model or a non-empty sequence of "
+                            f"models, got an empty {type(presearch).__name__}")
+        if len(chain) > 1 and chain[-1] is model:
+            chain.pop()
+        return chain
+    return [presearch]
+
+
+def _climb(f, model, cands, cand_names, restarts, maxiter, prog, k, label, rng):
+    """Nelder-Mead runs on ``model`` from the first ``restarts`` distinct candidates (given in
+    the parameters ``cand_names``) where it is finite; the best end point and its log_prob."""
+    names = list(model.param_names)
+    starts = []
+    for c in cands:
+        t = _to_model(c, cand_names, names, f.fill)
+        if any(np.allclose(t, s, rtol=0, atol=1e-9 * (1 + np.abs(s)).max()) for s in starts):
+            continue
+        if f.lp(t) > -math.inf:
+            starts.append(t)
+        if len(starts) >= restarts:
+            break
+    if not starts:
+        starts = _rescue(f, _to_model(cands[0], cand_names, names, f.fill), model, rng)
+    mb = _bounds(model)
+    best_t, best_f = None, math.inf
+    for r, s in enumerate(starts):
+        x, fv = _nelder_mead(f, s, mb, maxiter, prog, k, f"{label}, run {r + 1}/{len(starts)}")
+        if fv < best_f:
+            best_t, best_f = x, fv
+    return best_t, -best_f, len(starts)
 
 
 def _stage(stages, name, ncall, prog, lp):
