@@ -33,7 +33,8 @@ __all__ = ["RunDir", "build_model", "fit", "write_model_par", "LIKELIHOODS", "SH
 #: the starts of the walkers :func:`fit` knows ("search" is the default; "truth" reads the
 #: input values and is for tests and comparisons only)
 STARTS = ("search", "map", "prior", "truth")
-#: the presearch likelihood of the staged search (finite almost everywhere)
+#: the presearch likelihood of the staged search (finite almost everywhere), for a likelihood
+#: class that does not declare its own ``presearch``
 PRESEARCH = "source_plane"
 
 
@@ -405,12 +406,37 @@ def write_model_par(run: str | os.PathLike | RunDir) -> list[str]:
 
 
 def _search_start(run, model, likelihood, seed, cluster, out, options=None):
-    """The staged blind search (curling.search) with the source-plane presearch."""
+    """The staged blind search (curling.search) with the presearch chain the fit's likelihoods
+    declare (:func:`_presearch_names`)."""
     from .search import search
-    pre = None
-    if _names(likelihood) != [PRESEARCH]:
-        pre, _ = build_model(run, PRESEARCH, cluster)
-    return search(model, presearch=pre, seed=seed, out=out, **(options or {}))
+    chain = [build_model(run, n, cluster)[0] for n in _presearch_names(likelihood)]
+    return search(model, presearch=chain or None, seed=seed, out=out, **(options or {}))
+
+
+def _presearch_names(likelihood: str | list[str]) -> list[str]:
+    """The presearch likelihoods of a blind start (cheapest first): the union, in order, of the
+    ``presearch`` declared by the fit's likelihood classes (``"source_plane"`` for a class that
+    declares none), less the fit's own likelihoods.
+
+    Parameters
+    ----------
+    likelihood : str or list of str
+        The fit's likelihood plugin name(s).
+
+    Returns
+    -------
+    list of str
+        Empty when the fit's likelihood is its own presearch (the source plane).
+    """
+    names = _names(likelihood)
+    out = []
+    for n in names:
+        for p in getattr(plugins.likelihood_class(n), "presearch", (PRESEARCH,)):
+            if p not in out and p not in names:
+                out.append(p)
+    if not out and names != [PRESEARCH]:
+        out = [PRESEARCH]
+    return out
 
 
 def _names(likelihood):

@@ -90,6 +90,49 @@ def test_search_image_plane_from_the_source_plane_presearch():
                                                  "curvature"]
 
 
+def test_search_pixelated_through_the_image_plane(seed=1):
+    """A small lens, the pixelated target (a noise-free 48 x 48 image of two Sérsic sources:
+    chi2 = 0 at the input model, its global optimum) reached from the priors through the chain
+    source plane -> image plane (positions with 0.1" noise: their optimum is off the input) ->
+    pixels, in a bounded number of calls."""
+    from curling import DPIE, Family, Images, MassModel, Model, PixelImage, Sersic, Uniform
+    from curling.likelihoods.base import State
+    from curling.likelihoods.pixelated import Pixelated
+    lens = MassModel([DPIE("halo1", 0.0, 0.0, 0.3, 20.0, 2.0, 300.0, 600.0)], 0.3)
+    src = [Sersic(0.4, 0.3, 23.0, 0.5, 1.5, 0.7, 30.0, 2.0),
+           Sersic(-0.8, 0.5, 23.5, 0.4, 1.0, 0.6, -40.0, 3.0)]
+    noise = np.full((48, 48), 0.02)
+    lk0 = Pixelated(PixelImage(np.zeros((48, 48)), noise, 0.375), src, subsample=2,
+                    method="full")
+    m0 = Model(lens, [lk0], {})
+    data = lk0.model_image(State({}, m0._dls_fixed, m0.fast.packs({}), m0.fast))
+    rng = np.random.default_rng(3)
+    fams = []
+    for k, s in enumerate(src):
+        f = lens.images(s.x, s.y, z_s=s.z)
+        fams.append(Family(str(k + 1), s.z, f.x + 0.1 * rng.standard_normal(f.x.size),
+                           f.y + 0.1 * rng.standard_normal(f.x.size), 0.1))
+    images = Images(fams)
+    free = {"halo1.x": Uniform(-3, 3), "halo1.y": Uniform(-3, 3), "halo1.e": Uniform(0, 0.9),
+            "halo1.theta": Uniform(-30, 70), "halo1.sigma": Uniform(300, 900)}
+    pix = Model(lens, [Pixelated(PixelImage(data, noise, 0.375), src, subsample=2)], free)
+    ip = Model(lens, ("image_plane", {"images": images}), free)
+    sp = Model(lens, ("source_plane", {"images": images}), free)
+    truth = np.array([0.0, 0.0, 0.3, 20.0, 600.0])
+    found = search(pix, presearch=[sp, ip], seed=seed, out=None)
+    # chi2 = 0 at the input: no point is more probable
+    assert found.log_prob >= pix.log_prob(truth) - 1e-6
+    assert np.allclose(found.theta, truth, rtol=1e-4, atol=1e-4), found.theta
+    # the point optima are off the input (the positions' noise): the pixels moved the mode
+    ip_mode = search(ip, presearch=sp, seed=seed, out=None).theta
+    assert np.max(np.abs(ip_mode - truth)[:2]) > 0.01, ip_mode
+    st = {s["name"]: s["ncall"] for s in found.stages}
+    assert list(st) == ["draws", "global", "local", "intermediate", "target", "curvature"]
+    assert st["target"] + st["curvature"] < 3000 and found.ncall < 15000, st
+    with pytest.raises(TypeError, match="non-empty sequence"):
+        search(pix, presearch=[], out=None)
+
+
 def test_search_refuses_a_model_that_is_never_finite():
     class Never(TwoModes):
         def log_likelihood(self, t):

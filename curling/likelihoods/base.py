@@ -100,6 +100,12 @@ class Likelihood:
     kind : str
         What the likelihood compares, for ``curling report``: ``"point"`` (image positions, the
         default) or ``"pixelated"`` (pixels); a fit of another kind is reported on its own.
+    presearch : tuple of str
+        The likelihoods (plugin names, cheapest first) whose posteriors lead the blind start of
+        a fit with this one (:func:`curling.search.search` through ``curling fit``): the
+        source-plane likelihood by default (finite almost everywhere); the pixelated likelihood
+        adds the image-plane one (docs/sampling.md). A name equal to the fit's own likelihood
+        is skipped.
     nuisance : dict of str to Prior
         The likelihood's own free parameters (set by ``setup`` at the latest).
     redshifts : sequence of float
@@ -109,6 +115,7 @@ class Likelihood:
 
     name: str = ""
     kind: str = "point"
+    presearch: tuple = ("source_plane",)
     nuisance: dict = {}
     redshifts: Any = ()
 

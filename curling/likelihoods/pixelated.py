@@ -318,6 +318,9 @@ class Pixelated(Likelihood):
         return c.x, c.y, ax, ay
 
     kind = "pixelated"
+    #: the blind start's chain: the source plane (finite almost everywhere), then the image
+    #: plane, whose optimum lies in the pixelated mode's basin (docs/sampling.md)
+    presearch = ("source_plane", "image_plane")
 
     @classmethod
     def for_cluster(cls, cluster, observations=None, **options):
