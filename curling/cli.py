@@ -358,7 +358,8 @@ def _fit_arguments(p):
     p.add_argument("--start", choices=("search", "map", "prior", "truth"), default="search",
                    help="emcee walkers: 'search' (default) runs the staged blind search from the "
                         "priors (prior draws and differential evolution on the source-plane "
-                        "likelihood, Nelder-Mead on the fit's own) and starts the walkers around "
+                        "likelihood, Nelder-Mead on the fit's own; a pixelated fit climbs the image-plane "
+                        "likelihood in between) and starts the walkers around "
                         "its mode with the spread of the local curvature; 'map' around a "
                         "multi-start MAP fit; 'prior' drawn from the prior; 'truth' a small ball "
                         "around the input values of truth.json (for tests and comparisons only: "
@@ -588,8 +589,10 @@ DEMO_STEPS = 200
 #: the demo's point-image likelihood: the source plane converges in minutes (docs/sampling.md,
 #: "Convergence"); the image plane needs ~10^6 calls of ~0.3 ms for 50 tau
 DEMO_POINT = "source_plane"
-#: the demo search's Nelder-Mead budget on the fit's own likelihood (iterations)
-DEMO_TARGET_ITER = 300
+#: the demo search's Nelder-Mead budget on the fit's own likelihood (iterations, ~1.5 calls
+#: each): the pixelated climb from the image-plane optimum reaches the mode of the A2744-like
+#: mock in ~2500 calls (docs/sampling.md, "The pixelated likelihood")
+DEMO_TARGET_ITER = 1500
 
 
 def _demo_run(args):

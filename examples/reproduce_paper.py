@@ -1,7 +1,8 @@
 """Reproduce the paper's experiments blind (Xie, Shan, Li et al. 2024, CURLING I, Sect. 4).
 
 Every fit starts from the priors alone: the staged search of :mod:`curling.search` (the path
-``curling fit`` takes), then emcee at the paper's setting (100 walkers x 10^4 steps, 3000
+``curling fit`` takes; the pixelated fit's search climbs the source plane, then the image
+plane, then the pixels), then emcee at the paper's setting (100 walkers x 10^4 steps, 3000
 burn-in). The input values (``truth.json``) are read only to compare: pulls, the magnification
 bias against the input model and the mass profile against the input profile.
 
@@ -60,7 +61,8 @@ def parse(argv=None):
     ap.add_argument("--pixelated-cluster", default="a2744", choices=names)
     ap.add_argument("--pixelated-search-maxiter", type=int, default=None, metavar="N",
                     help="Nelder-Mead iterations of the search's last stage on the pixelated "
-                         "likelihood (~1.5 calls each; default 2000, quick: 100)")
+                         "likelihood, from the image-plane optimum (~1.5 calls each; default "
+                         "2000, quick: 100)")
     ap.add_argument("--out", default="paper-run", help="output directory")
     ap.add_argument("--seed", type=int, default=0, help="seed of the mock clusters and the fits")
     ap.add_argument("--draws", type=int, default=None,
