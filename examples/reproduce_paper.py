@@ -247,8 +247,10 @@ def main(argv=None):
     if args.pixelated_steps:
         pix = {"nwalkers": args.pixelated_walkers, "nsteps": args.pixelated_steps,
                "burn": int(round(0.3 * args.pixelated_steps))}
+        # the pixelated search keeps the default point stages even with --quick (they cost
+        # seconds; its climb on the pixels starts from their image-plane optimum)
         jobs.append((args.pixelated_cluster, PIXELATED, pix,
-                     dict(search_opts or {}, target_maxiter=args.pixelated_search_maxiter)))
+                     {"target_maxiter": args.pixelated_search_maxiter}))
     cache = {}
     kept = {}                              # the pixelated cluster's fits: the joint figures
     for name, lk, opts, sopts in jobs:
