@@ -237,7 +237,9 @@ def fit(run: str | os.PathLike | RunDir, likelihood: str | list[str] = "image_pl
     start : {"search", "map", "prior", "truth"}
         For a sampler that takes start positions (``takes_start``, e.g. emcee's walkers):
         ``"search"`` (default) runs the staged blind search of :func:`curling.search.search`
-        from the priors (presearch on the source-plane likelihood of the same images) and
+        from the priors (presearch on the source-plane likelihood of the same images, then on
+        the other likelihoods the fit's likelihood classes declare in ``presearch``: the image
+        plane before the pixels) and
         starts the walkers around its mode with the spread of the local curvature; ``"map"``
         a ball around a multi-start MAP fit (8 source-plane starts, refined on the fit's
         likelihood); ``"prior"`` draws from the prior (fails for the image-plane likelihood,
