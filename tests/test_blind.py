@@ -133,6 +133,16 @@ def test_search_pixelated_through_the_image_plane(seed=1):
         search(pix, presearch=[], out=None)
 
 
+def test_fit_presearch_chain_per_likelihood():
+    """``curling fit --start search`` climbs what the likelihood classes declare: the pixels
+    through the image plane, the image plane from the source plane, the source plane alone."""
+    from curling.runs import _presearch_names
+    assert _presearch_names("pixelated") == ["source_plane", "image_plane"]
+    assert _presearch_names("image_plane") == ["source_plane"]
+    assert _presearch_names("source_plane") == []
+    assert _presearch_names(["image_plane", "pixelated"]) == ["source_plane"]
+
+
 def test_search_refuses_a_model_that_is_never_finite():
     class Never(TwoModes):
         def log_likelihood(self, t):
