@@ -15,7 +15,7 @@ from collections.abc import Mapping
 import numpy as np
 
 __all__ = ["Prior", "Uniform", "Normal", "LogUniform", "ParameterSpace", "paper_priors",
-           "PAPER_COMPONENT"]
+           "PAPER_COMPONENT", "Reparametrisation", "REPARAM_KINDS", "default_reparam"]
 
 from ._validate import real as _real_checked  # noqa: E402
 
@@ -357,3 +357,117 @@ def paper_priors(cluster_truth, component=PAPER_COMPONENT):
         "cosmology.omega_m": Uniform(0.05, 1.0),
         "cosmology.w": Uniform(-2.0, -0.3),
     }
+
+
+# -- the sampler's space ------------------------------------------------------------------------
+#: the one-parameter transforms of :class:`Reparametrisation`: ``y = T(x)`` for a parameter x
+#: with positive support
+REPARAM_KINDS = {"log": "y = ln x", "inverse": "y = 1 / x"}
+
+
+def default_reparam(names):
+    """The default sampler-space transforms of the free parameters ``names``.
+
+    Every free truncation radius (``"<component>.r_cut"``) is sampled as ``1 / r_cut``. The
+    circular dPIE's projected mass inside a radius R (its convergence, Elíasdóttir et al. 2007,
+    App. A, integrated over the disc) is proportional to
+    ``sigma^2 s / (s - a) [sqrt(a^2 + R^2) - a - sqrt(s^2 + R^2) + s]`` with ``a = r_core``,
+    ``s = r_cut``; for ``R << s`` the cut enters through ``a / s`` and ``R^2 / (2 s)``, first
+    order in ``1 / s``. The strong-lensing degeneracy of ``r_cut`` with ``sigma`` and ``r_core``
+    (a fixed mass inside the Einstein radius) is therefore nearly linear in ``1 / r_cut``, and
+    the ensemble moves, which are invariant under linear maps, follow it (docs/sampling.md).
+
+    Parameters
+    ----------
+    names : sequence of str
+        The free parameter names.
+
+    Returns
+    -------
+    dict
+        ``{name: "inverse"}`` for the truncation radii (empty when there are none).
+    """
+    return {n: "inverse" for n in names if n.rpartition(".")[2] == "r_cut"}
+
+
+class Reparametrisation:
+    """A change of the space a sampler moves in: ``y_j = T_j(x_j)`` for some parameters.
+
+    A density ``p(x)`` in the parameters is ``p(x(y)) |dx/dy|`` in the sampler's space, so a
+    sampler of ``log_prob(x(y)) + log_jacobian(y)`` draws from the same posterior; its chain,
+    mapped back by :meth:`to_params`, is a chain of the parameters. The transforms
+    (:data:`REPARAM_KINDS`): ``"log"`` (``x = e^y``, ``ln|dx/dy| = y``) and ``"inverse"``
+    (``x = 1/y``, ``ln|dx/dy| = -2 ln y``, for ``y > 0``; ``y <= 0`` is outside the support).
+
+    Parameters
+    ----------
+    names : sequence of str
+        The free parameter names, in the order of theta.
+    kinds : mapping ``{name: kind}``
+        The transformed parameters and their transforms; the others are sampled as they are.
+    lower : sequence of float, optional
+        Each parameter's lower prior bound (its units): a transformed parameter needs a
+        positive lower bound (the transforms are defined for ``x > 0``).
+    """
+
+    def __init__(self, names, kinds, lower=None):
+        names = tuple(names)
+        if not isinstance(kinds, Mapping):
+            raise TypeError(f"Reparametrisation: kinds must be a mapping {{name: kind}} with "
+                            f"kinds in {sorted(REPARAM_KINDS)}, got {kinds!r}")
+        unknown = [k for k in kinds if k not in names]
+        if unknown:
+            raise ValueError(f"Reparametrisation: no free parameters {unknown}; free: "
+                             f"{list(names)}")
+        bad = {k: v for k, v in kinds.items() if v not in REPARAM_KINDS}
+        if bad:
+            raise ValueError(f"Reparametrisation: unknown transforms {bad}; allowed: "
+                             f"{sorted(REPARAM_KINDS)}")
+        if lower is not None:
+            low = dict(zip(names, np.asarray(lower, dtype=float)))
+            neg = {k: float(low[k]) for k in kinds if not low[k] > 0}
+            if neg:
+                raise ValueError(f"Reparametrisation: the transforms {sorted(kinds.values())} "
+                                 f"need parameters with a positive lower prior bound; "
+                                 f"{neg} (the lower bounds) are not")
+        self.names = names
+        self.kinds = {n: kinds[n] for n in names if n in kinds}
+        self._log = np.array([self.kinds.get(n) == "log" for n in names])
+        self._inv = np.array([self.kinds.get(n) == "inverse" for n in names])
+
+    def __bool__(self):
+        return bool(self.kinds)
+
+    def __repr__(self):
+        return f"Reparametrisation({self.kinds})"
+
+    def to_sampler(self, x):
+        """The sampler's coordinates ``y`` of parameters ``x`` (array (..., ndim))."""
+        y = np.array(x, dtype=float)
+        y[..., self._log] = np.log(y[..., self._log])
+        y[..., self._inv] = 1.0 / y[..., self._inv]
+        return y
+
+    def to_params(self, y):
+        """The parameters ``x`` of sampler coordinates ``y`` (array (..., ndim)); ``inf``
+        where an inverse-transformed ``y <= 0`` (outside the support)."""
+        x = np.array(y, dtype=float)
+        x[..., self._log] = np.exp(x[..., self._log])
+        v = x[..., self._inv]
+        with np.errstate(divide="ignore"):
+            x[..., self._inv] = np.where(v > 0, 1.0 / v, np.inf)
+        return x
+
+    def outside(self, y):
+        """Whether each row of ``y`` (..., ndim) is outside the transforms' support."""
+        return np.any(~(np.asarray(y)[..., self._inv] > 0), axis=-1)
+
+    def log_jacobian(self, y):
+        """``ln |dx/dy|`` of each row of ``y`` (array (..., ndim)); ``-inf`` outside the
+        support."""
+        y = np.asarray(y, dtype=float)
+        out = np.sum(y[..., self._log], axis=-1)
+        v = y[..., self._inv]
+        with np.errstate(divide="ignore", invalid="ignore"):
+            out = out - 2.0 * np.sum(np.log(np.where(v > 0, v, 0.0)), axis=-1)
+        return np.where(self.outside(y), -np.inf, out)

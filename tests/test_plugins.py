@@ -230,7 +230,7 @@ def test_samplers_carry_their_settings():
     from curling.samplers.dynesty import DynestySampler
     from curling.samplers.emcee import EmceeSampler
     assert EmceeSampler.SHORT == {"nwalkers": 24, "nsteps": 200000, "burn": None, "converge": True,
-                                  "moves": "de"}
+                                  "moves": "de", "reparam": "auto"}
     assert EmceeSampler.PAPER == {"nwalkers": 100, "nsteps": 10000, "burn": 3000}
     assert DynestySampler.SHORT == {"nlive": 60, "dlogz": 5.0}
     assert DynestySampler.PAPER == {"nlive": 500, "dlogz": 0.1}

@@ -29,18 +29,22 @@ from .._stack import user_stacklevel
 from .._validate import check_model, model_fingerprint, positive_int, resolve_seed
 from .._version import __version__
 from ..convergence import integrated_time
+from ..parameters import Reparametrisation, default_reparam
 from ..results import ConvergenceWarning, Results, convergence_diagnostics, convergence_verdict
-from .base import MapPool, Sampler
+from ._ensemble import Ensemble
+from .base import Sampler
 
 __all__ = ["EmceeSampler", "read_checkpoint", "CHECKPOINT_FORMAT_VERSION"]
 
 CHECKPOINT_FORMAT = "curling.emcee-checkpoint"
-CHECKPOINT_FORMAT_VERSION = 1
+CHECKPOINT_FORMAT_VERSION = 2
 _OWNER = "EmceeSampler"
-#: the named move mixes of the ``moves`` option
+#: the named move mixes of the ``moves`` option (the moves of :mod:`curling.samplers.moves`:
+#: differential evolution vectorised over the walkers)
 MOVES = {"stretch": "emcee's stretch move (a = 2)",
-         "de": "0.8 DEMove + 0.2 DESnookerMove (differential evolution, ter Braak & Vrugt 2008)",
-         "stretch-de": "0.5 StretchMove + 0.5 DEMove"}
+         "de": "0.8 DEMove + 0.2 DESnookerMove (differential evolution, ter Braak & Vrugt 2008; "
+               "curling.samplers.moves)",
+         "stretch-de": "0.5 StretchMove + 0.5 DEMove (curling.samplers.moves)"}
 #: a convergence check is due when the chain grew by this fraction since the last one
 CHECK_GROWTH = 0.05
 #: the convergence checks estimate tau on the chain thinned to at most this many steps
@@ -96,8 +100,16 @@ class EmceeSampler(Sampler):
     moves : str, emcee move or list of (move, weight), optional
         emcee's moves (default None: the stretch move). A name of :data:`MOVES`: ``"stretch"``
         (the stretch move, Goodman & Weare 2010), ``"de"`` (differential evolution with 20 %
-        snooker moves, ter Braak & Vrugt 2008: ``[(DEMove(), 0.8), (DESnookerMove(), 0.2)]``,
-        the short setting's), ``"stretch-de"`` (``[(StretchMove(), 0.5), (DEMove(), 0.5)]``).
+        snooker moves, ter Braak & Vrugt 2008: ``[(DEMove(), 0.8), (DESnookerMove(), 0.2)]`` of
+        :mod:`curling.samplers.moves`, vectorised over the walkers; the short setting's),
+        ``"stretch-de"`` (``[(StretchMove(), 0.5), (DEMove(), 0.5)]``).
+    reparam : None, "auto" or dict, optional
+        The space the walkers move in (:class:`curling.parameters.Reparametrisation`): None
+        (default) the parameters themselves; ``"auto"`` the transforms of
+        :func:`curling.parameters.default_reparam` (``1 / r_cut`` for every free truncation
+        radius; the short setting's); a dict ``{name: "log" | "inverse"}``. The sampled density
+        carries the transform's Jacobian, so the posterior is unchanged; the chain, the samples
+        and the checkpoint's chain are in the parameters.
     pool : object with ``map``, optional
         ``curling.parallel.pool(n, model)``, ``mpi_pool(model)`` (the model is sent once), or
         any pool (``multiprocessing.Pool``, schwimmbad, ``MPIPoolExecutor``).
@@ -127,7 +139,8 @@ class EmceeSampler(Sampler):
     #: the documented short setting (the demo, ``curling fit``): 24 walkers with differential
     #: evolution moves until converged (50 tau, tau stable to 3 %), at most 200000 steps, the
     #: first 30 % discarded (docs/sampling.md, "Convergence": the measurements behind it)
-    SHORT = {"nwalkers": 24, "nsteps": 200000, "burn": None, "converge": True, "moves": "de"}
+    SHORT = {"nwalkers": 24, "nsteps": 200000, "burn": None, "converge": True, "moves": "de",
+             "reparam": "auto"}
     #: the checkpoint's file name in a fit directory (an HDF5 file, see the module docstring)
     checkpoint_name = "checkpoint.h5"
     #: the walkers can start from given positions (``start=``)
@@ -136,7 +149,7 @@ class EmceeSampler(Sampler):
     def __init__(self, *, nwalkers=None, nsteps=2000, burn=None, thin=1, seed=None, start=None,
                  init_scale=1e-3, moves=None, pool=None, checkpoint=None, checkpoint_every=None,
                  resume=True, progress=None, callback=None, converge=False, check_every=100,
-                 tau_factor=50.0, tau_rtol=0.03, max_seconds=None):
+                 tau_factor=50.0, tau_rtol=0.03, max_seconds=None, reparam=None):
         self.nwalkers = positive_int("nwalkers", nwalkers, _OWNER, 2, allow_none=True)
         self.nsteps = positive_int("nsteps", nsteps, _OWNER, 1)
         self.burn = positive_int("burn", burn, _OWNER, 0, allow_none=True)
@@ -158,6 +171,11 @@ class EmceeSampler(Sampler):
             raise ValueError(f"{_OWNER}: moves must be one of {sorted(MOVES)}, an emcee move or a "
                              f"list of (move, weight), got {moves!r}")
         self.moves = moves
+        if not (reparam is None or (isinstance(reparam, str) and reparam == "auto") or
+                isinstance(reparam, dict)):
+            raise TypeError(f"{_OWNER}: reparam must be None, 'auto' or a dict {{name: 'log' | "
+                            f"'inverse'}}, got {reparam!r}")
+        self.reparam = reparam
         self.pool = pool
         self.checkpoint = None if checkpoint is None else os.fspath(checkpoint)
         self.checkpoint_every = positive_int("checkpoint_every", checkpoint_every, _OWNER, 1,
@@ -238,17 +256,23 @@ class EmceeSampler(Sampler):
             seed = chk["settings"]["seed"]
         if seed is None:
             seed = resolve_seed(None, _OWNER)
+        reparam = self._reparam(model, names, ndim)
         chain_settings = {"nwalkers": nwalkers, "ndim": ndim, "param_names": list(names),
                           "seed": seed, "moves": _moves_description(self.moves),
                           "start": start_desc}
+        if reparam:
+            chain_settings["reparam"] = dict(reparam.kinds)
         if chk is not None:
             _check_resume(chk, fp, chain_settings, self.checkpoint)
 
-        vf = _vectorized(model, self.pool)
-        sampler = emcee.EnsembleSampler(nwalkers, ndim, f if vf is None else vf,
-                                        moves=_make_moves(self.moves),
-                                        pool=None if self.pool is None else MapPool(mapper),
-                                        vectorize=vf is not None)
+        if not _vectorized(model, self.pool):
+            def evaluate(x):
+                out = list(mapper(f, list(x)))
+                return ([float(o[0]) for o in out], [float(o[1]) for o in out])
+        else:
+            def evaluate(x):
+                return model.log_prob_batch(x, log_likelihood=True)
+        ens = Ensemble(_make_moves(self.moves), evaluate, reparam, names)
         nsteps = self.nsteps
         store = _Store(nsteps, nwalkers, ndim)
         ncall = 0
@@ -258,7 +282,7 @@ class EmceeSampler(Sampler):
             accepted = np.zeros(nwalkers, dtype=np.int64)
             it0 = 0
             rs = np.random.RandomState(_mt_seed(seed)).get_state()
-            last = (p0, lp0, ll0)
+            last = (ens.to_sampler(p0), lp0, ll0)
         else:
             p0, lp0, ll0 = chk["initial"]
             it0 = min(chk["iteration"], nsteps)
@@ -272,6 +296,11 @@ class EmceeSampler(Sampler):
             ncall = chk["ncall"] if chk["ncall"] is not None else (it0 + 1) * nwalkers
             last = ((store.chain[it0 - 1], store.lps[it0 - 1], store.lls[it0 - 1]) if it0 > 0
                     else (p0, lp0, ll0))
+            if it0 > 0 and chk.get("sampler_coords") is not None and \
+                    chk["iteration"] == it0:
+                last = (chk["sampler_coords"],) + last[1:]      # the walkers' own coordinates
+            else:
+                last = (ens.to_sampler(last[0]),) + last[1:]
             if chk["iteration"] > nsteps:
                 warnings.warn(f"{_OWNER}: the checkpoint has {chk['iteration']} steps, more "
                               f"than nsteps={nsteps}; using its first {nsteps}", stacklevel=user_stacklevel())
@@ -281,9 +310,11 @@ class EmceeSampler(Sampler):
                 return
             _write_checkpoint(self.checkpoint, fp, chain_settings, it, store.chain[:it],
                               store.lps[:it], store.lls[:it], accepted, (p0, lp0, ll0),
-                              state_rs[0], ncall)
+                              state_rs[0], ncall, sampler_coords=state_rs[1])
 
-        state_rs = [rs]
+        # the random state and the walkers' coordinates after the last completed step (copied
+        # at each step only when a checkpoint needs them: a copy of the state costs ~20 us)
+        state_rs = [rs, np.array(last[0])]
         t0 = time.perf_counter()
         it = it0
         written = it0 if chk is not None else -1
@@ -298,23 +329,23 @@ class EmceeSampler(Sampler):
             from tqdm.auto import tqdm
             pbar = tqdm(total=nsteps, initial=it0, desc="emcee", unit="step",
                         disable=not show, leave=False, mininterval=1.0)
-            state = emcee.State(np.array(last[0]), log_prob=np.array(last[1]),
-                                blobs=np.array(last[2]), random_state=rs)
-            prev = np.array(last[0])
+            state = ens.state(last[0], last[1], last[2], rs)
+            prev = state.coords.copy()
+            keep = self.checkpoint is not None
             try:
                 if written < 0:
                     save(0)
                     written = 0
-                for st in sampler.sample(state, iterations=nsteps - it0, store=False,
-                                         skip_initial_state_check=True):
+                for st in ens.sample(state, nsteps - it0):
                     if it >= store.size:
                         store.ensure(it + 1)
-                    store.chain[it] = st.coords
-                    store.lps[it] = st.log_prob
-                    store.lls[it] = np.reshape(st.blobs, (nwalkers,))
-                    accepted += np.any(store.chain[it] != prev, axis=1)
-                    prev = store.chain[it]
-                    state_rs[0] = st.random_state
+                    store.chain[it] = ens.to_params(st.coords)
+                    store.lps[it] = st.blobs[:, 1]
+                    store.lls[it] = st.blobs[:, 0]
+                    accepted += np.any(st.coords != prev, axis=1)
+                    prev[:] = st.coords
+                    if keep:
+                        state_rs[0], state_rs[1] = ens.random.get_state(), prev.copy()
                     it += 1
                     ncall += nwalkers
                     pbar.update(1)
@@ -322,7 +353,10 @@ class EmceeSampler(Sampler):
                         save(it)
                         written = it
                     if self.callback is not None:
-                        self.callback(it, st)
+                        self.callback(it, emcee.State(store.chain[it - 1].copy(),
+                                                      log_prob=store.lps[it - 1].copy(),
+                                                      blobs=store.lls[it - 1].copy(),
+                                                      random_state=state_rs[0]))
                     if self.converge and checks.due(it):
                         if checks.check(store.chain, it):
                             stopped_by = "converged"
@@ -338,6 +372,7 @@ class EmceeSampler(Sampler):
                 raise
             finally:
                 pbar.close()
+            state_rs[0], state_rs[1] = ens.random.get_state(), prev.copy()
             save(it)
         elapsed = time.perf_counter() - t0
 
@@ -363,7 +398,9 @@ class EmceeSampler(Sampler):
         sl = slice(burn, None, self.thin)
         kept = chain[sl]
         settings = {**self._settings(), "burn": burn, "nwalkers": nwalkers, "seed": seed,
-                    "moves": chain_settings["moves"], "start": start_desc, "pool": pool_desc,
+                    "moves": chain_settings["moves"],
+                    "reparam": dict(reparam.kinds) if reparam else None,
+                    "start": start_desc, "pool": pool_desc,
                     "pool_size": size, "resumed_from": it0 if chk is not None else None,
                     "elapsed_s": elapsed, "ncall": ncall, "emcee_version": emcee.__version__}
         return Results(param_names=names, samples=kept.reshape(-1, ndim),
@@ -377,6 +414,20 @@ class EmceeSampler(Sampler):
                 "checkpoint_every": self.checkpoint_every, "converge": self.converge,
                 "check_every": self.check_every, "tau_factor": self.tau_factor,
                 "tau_rtol": self.tau_rtol, "max_seconds": self.max_seconds}
+
+    def _reparam(self, model, names, ndim):
+        """The :class:`~curling.parameters.Reparametrisation` of the ``reparam`` option (None
+        when no parameter is transformed)."""
+        if self.reparam is None:
+            return None
+        kinds = default_reparam(names) if isinstance(self.reparam, str) else self.reparam
+        if not kinds:
+            return None
+        lower = np.asarray(model.prior_transform(np.zeros(ndim)), dtype=float)
+        try:
+            return Reparametrisation(names, kinds, lower=lower)
+        except (TypeError, ValueError) as exc:
+            raise ValueError(f"{_OWNER}: reparam={self.reparam!r}: {exc}") from None
 
     def _burn_at(self, n):
         """Steps discarded of a chain of ``n`` steps."""
@@ -523,27 +574,13 @@ def _due(it, last, every, growth):
     return it - last >= every and it >= last * (1.0 + growth)
 
 
-class _BatchCall:
-    """emcee's vectorised log-probability: all walkers in one ``model.log_prob_batch`` call,
-    rows ``(log_prob, log_likelihood)`` (the log-likelihood is the blob)."""
-
-    def __init__(self, model):
-        self.model = model
-
-    def __call__(self, coords):
-        lp, ll = self.model.log_prob_batch(coords, log_likelihood=True)
-        return np.column_stack([lp, ll])
-
-
 def _vectorized(model, pool):
-    """The vectorised call for emcee (``vectorize=True``) when the model evaluates a batch in
-    one compiled call (``model.batched``) and no pool is used; else None (one call per walker).
-    The numbers, hence the chain, are the same either way."""
+    """Whether the walkers are evaluated in one ``model.log_prob_batch`` call per sub-ensemble:
+    the model evaluates a batch in one compiled call (``model.batched``) and no pool is used;
+    else one call per walker. The numbers, hence the chain, are the same either way."""
     if pool is not None or not getattr(model, "batched", False):
-        return None
-    if not callable(getattr(model, "log_prob_batch", None)):
-        return None
-    return _BatchCall(model)
+        return False
+    return callable(getattr(model, "log_prob_batch", None))
 
 
 class _Checks:
@@ -626,15 +663,18 @@ def _make_moves(moves):
     """emcee's moves of a ``moves`` option (a name of MOVES: new move objects per run)."""
     if not isinstance(moves, str):
         return moves
-    from emcee import moves as em
+    from emcee.moves import StretchMove
+
+    from . import moves as cm
     return {"stretch": lambda: None,
-            "de": lambda: [(em.DEMove(), 0.8), (em.DESnookerMove(), 0.2)],
-            "stretch-de": lambda: [(em.StretchMove(), 0.5), (em.DEMove(), 0.5)]}[moves]()
+            "de": lambda: [(cm.DEMove(), 0.8), (cm.DESnookerMove(), 0.2)],
+            "stretch-de": lambda: [(StretchMove(), 0.5), (cm.DEMove(), 0.5)]}[moves]()
 
 
 def _moves_description(moves):
     if isinstance(moves, str):
-        return moves
+        # the mix's content, so that a checkpoint of another mix of the same name is refused
+        return moves if moves == "stretch" else f"{moves}: {MOVES[moves]}"
     if moves is None:
         return "StretchMove(a=2.0)"
     if isinstance(moves, (int, float)):
@@ -642,7 +682,7 @@ def _moves_description(moves):
     if isinstance(moves, (list, tuple)):
         return [_moves_description(m) for m in moves]
     d = {k: v for k, v in sorted(vars(moves).items()) if isinstance(v, (int, float, str, bool))}
-    return f"{type(moves).__name__}({d})"
+    return f"{type(moves).__module__}.{type(moves).__name__}({d})"
 
 
 def _check_resume(chk, fp, settings, path):
@@ -663,7 +703,8 @@ def _norm(v):
     return json.loads(json.dumps(v))
 
 
-def _write_checkpoint(path, fp, settings, it, chain, lps, lls, accepted, initial, rs, ncall=None):
+def _write_checkpoint(path, fp, settings, it, chain, lps, lls, accepted, initial, rs, ncall=None,
+                      sampler_coords=None):
     import h5py
 
     def write(tmp):
@@ -680,6 +721,9 @@ def _write_checkpoint(path, fp, settings, it, chain, lps, lls, accepted, initial
             f.create_dataset("log_prob", data=lps)
             f.create_dataset("log_likelihood", data=lls)
             f.create_dataset("accepted", data=accepted)
+            if sampler_coords is not None:
+                # the walkers after the last step in the sampler's space (exact resume)
+                f.create_dataset("sampler_coords", data=sampler_coords)
             g = f.create_group("initial")
             for k, v in zip(("coords", "log_prob", "log_likelihood"), initial):
                 g.create_dataset(k, data=v)
@@ -718,5 +762,6 @@ def read_checkpoint(path):
                 "ncall": int(f.attrs["ncall"]) if "ncall" in f.attrs else None,
                 "chain": f["chain"][()], "log_prob": f["log_prob"][()],
                 "log_likelihood": f["log_likelihood"][()], "accepted": f["accepted"][()],
+                "sampler_coords": (f["sampler_coords"][()] if "sampler_coords" in f else None),
                 "initial": (g["coords"][()], g["log_prob"][()], g["log_likelihood"][()]),
                 "random_state": rs}
