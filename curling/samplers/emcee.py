@@ -691,7 +691,9 @@ def _check_resume(chk, fp, settings, path):
                          f"{chk['fingerprint']!r}, this model {fp!r}); delete it, choose another "
                          f"checkpoint file, or pass resume=False to overwrite it")
     old = chk["settings"]
-    diff = {k: (old.get(k), v) for k, v in settings.items() if _norm(old.get(k)) != _norm(v)}
+    keys = list(settings) + [k for k in old if k not in settings]
+    diff = {k: (old.get(k), settings.get(k)) for k in keys
+            if _norm(old.get(k)) != _norm(settings.get(k))}
     if diff:
         txt = "; ".join(f"{k}: checkpoint {a!r}, now {b!r}" for k, (a, b) in diff.items())
         raise ValueError(f"{_OWNER}: the checkpoint {path} was written with other settings "
