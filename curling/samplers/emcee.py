@@ -10,6 +10,10 @@ step; a kill mid-write could corrupt it). A checkpoint holds the chain so far, t
 probabilities, the per-walker acceptance counts, the initial state, emcee's random state, the
 model's fingerprint and the chain-defining settings. Resuming continues from the last completed
 step: the resumed serial chain is identical to an uninterrupted one with the same seed.
+
+The steps are emcee's moves driven by a lean loop (``curling.samplers._ensemble``: the same
+random stream as ``emcee.EnsembleSampler``, so the same chain), optionally in another space than
+the parameters (``reparam``, :class:`curling.parameters.Reparametrisation`).
 """
 from __future__ import annotations
 
@@ -24,20 +28,19 @@ import warnings
 import numpy as np
 
 from .. import parallel
-from .._files import atomic_write, remove_stale_temporaries
+from .._files import remove_stale_temporaries
 from .._stack import user_stacklevel
 from .._validate import check_model, model_fingerprint, positive_int, resolve_seed
-from .._version import __version__
 from ..convergence import integrated_time
 from ..parameters import Reparametrisation, default_reparam
 from ..results import ConvergenceWarning, Results, convergence_diagnostics, convergence_verdict
+from ._emcee_checkpoint import CHECKPOINT_FORMAT, CHECKPOINT_FORMAT_VERSION, read_checkpoint
+from ._emcee_checkpoint import write_checkpoint as _write_checkpoint
 from ._ensemble import Ensemble
 from .base import Sampler
 
-__all__ = ["EmceeSampler", "read_checkpoint", "CHECKPOINT_FORMAT_VERSION"]
+__all__ = ["EmceeSampler", "read_checkpoint", "CHECKPOINT_FORMAT", "CHECKPOINT_FORMAT_VERSION"]
 
-CHECKPOINT_FORMAT = "curling.emcee-checkpoint"
-CHECKPOINT_FORMAT_VERSION = 2
 _OWNER = "EmceeSampler"
 #: the named move mixes of the ``moves`` option (the moves of :mod:`curling.samplers.moves`:
 #: differential evolution vectorised over the walkers)
@@ -703,67 +706,3 @@ def _check_resume(chk, fp, settings, path):
 
 def _norm(v):
     return json.loads(json.dumps(v))
-
-
-def _write_checkpoint(path, fp, settings, it, chain, lps, lls, accepted, initial, rs, ncall=None,
-                      sampler_coords=None):
-    import h5py
-
-    def write(tmp):
-        with h5py.File(tmp, "w") as f:
-            f.attrs["format"] = CHECKPOINT_FORMAT
-            f.attrs["format_version"] = CHECKPOINT_FORMAT_VERSION
-            f.attrs["curling_version"] = __version__
-            f.attrs["fingerprint"] = fp
-            f.attrs["settings"] = json.dumps(settings)
-            f.attrs["iteration"] = int(it)
-            if ncall is not None:
-                f.attrs["ncall"] = int(ncall)
-            f.create_dataset("chain", data=chain)
-            f.create_dataset("log_prob", data=lps)
-            f.create_dataset("log_likelihood", data=lls)
-            f.create_dataset("accepted", data=accepted)
-            if sampler_coords is not None:
-                # the walkers after the last step in the sampler's space (exact resume)
-                f.create_dataset("sampler_coords", data=sampler_coords)
-            g = f.create_group("initial")
-            for k, v in zip(("coords", "log_prob", "log_likelihood"), initial):
-                g.create_dataset(k, data=v)
-            r = f.create_group("random_state")
-            r.attrs["kind"] = rs[0]
-            r.create_dataset("key", data=np.asarray(rs[1], dtype=np.uint32))
-            r.attrs["pos"] = int(rs[2])
-            r.attrs["has_gauss"] = int(rs[3])
-            r.attrs["cached_gaussian"] = float(rs[4])
-    with atomic_write(path, makedirs=True) as tmp:
-        write(tmp)
-
-
-def read_checkpoint(path):
-    """Read an emcee checkpoint written by :class:`EmceeSampler` (a dict of its contents)."""
-    import h5py
-    try:
-        f = h5py.File(path, "r")
-    except OSError as exc:
-        raise ValueError(f"{_OWNER}: cannot read the checkpoint {path} ({exc}); delete it or "
-                         f"pass resume=False") from None
-    with f:
-        if f.attrs.get("format") != CHECKPOINT_FORMAT:
-            raise ValueError(f"{path} is not a curling emcee checkpoint (format "
-                             f"{f.attrs.get('format')!r})")
-        if int(f.attrs["format_version"]) > CHECKPOINT_FORMAT_VERSION:
-            raise ValueError(f"{path}: checkpoint format version {f.attrs['format_version']} is "
-                             f"newer than this curling's ({CHECKPOINT_FORMAT_VERSION})")
-        r = f["random_state"]
-        rs = (str(r.attrs["kind"]), r["key"][()], int(r.attrs["pos"]),
-              int(r.attrs["has_gauss"]), float(r.attrs["cached_gaussian"]))
-        g = f["initial"]
-        return {"fingerprint": str(f.attrs["fingerprint"]),
-                "settings": json.loads(f.attrs["settings"]),
-                "iteration": int(f.attrs["iteration"]),
-                "ncall": int(f.attrs["ncall"]) if "ncall" in f.attrs else None,
-                "chain": f["chain"][()], "log_prob": f["log_prob"][()],
-                "log_likelihood": f["log_likelihood"][()], "accepted": f["accepted"][()],
-                "sampler_coords": (f["sampler_coords"][()] if "sampler_coords" in f else None),
-                "initial": (g["coords"][()], g["log_prob"][()], g["log_likelihood"][()]),
-                "random_state": rs}
