@@ -212,6 +212,19 @@ def test_reparametrisation_maps_and_jacobian():
         {"halo1.r_cut": "inverse", "bcg.r_cut": "inverse"}
 
 
+class CutGauss(BatchedGauss2D):
+    param_names = ("h.r_cut", "b")
+
+
+def test_auto_reparam_transforms_the_positive_truncation_radii():
+    pos = run(CutGauss(mean=(3.0, 3.0), lo=0.5, hi=10.0), nwalkers=8, nsteps=20, seed=1,
+              start=np.array([3.0, 3.0]), reparam="auto")
+    assert pos.settings["reparam"] == {"h.r_cut": "inverse"}
+    neg = run(CutGauss(), nwalkers=8, nsteps=20, seed=1, start=np.array([1.0, -2.0]),
+              reparam="auto")           # a prior reaching below 0: sampled as it is
+    assert neg.settings["reparam"] is None
+
+
 def test_reparametrisation_errors():
     with pytest.raises(ValueError, match="positive lower prior bound.*'a': -1.0"):
         Reparametrisation(("a",), {"a": "log"}, lower=[-1.0])

@@ -110,7 +110,8 @@ class EmceeSampler(Sampler):
         The space the walkers move in (:class:`curling.parameters.Reparametrisation`): None
         (default) the parameters themselves; ``"auto"`` the transforms of
         :func:`curling.parameters.default_reparam` (``1 / r_cut`` for every free truncation
-        radius; the short setting's); a dict ``{name: "log" | "inverse"}``. The sampled density
+        radius whose prior's lower bound is > 0; the short setting's); a dict
+        ``{name: "log" | "inverse"}`` (each needs a prior with a positive lower bound). The sampled density
         carries the transform's Jacobian, so the posterior is unchanged; the chain, the samples
         and the checkpoint's chain are in the parameters.
     pool : object with ``map``, optional
@@ -423,10 +424,15 @@ class EmceeSampler(Sampler):
         when no parameter is transformed)."""
         if self.reparam is None:
             return None
-        kinds = default_reparam(names) if isinstance(self.reparam, str) else self.reparam
+        lower = np.asarray(model.prior_transform(np.zeros(ndim)), dtype=float)
+        if isinstance(self.reparam, str):
+            # "auto": the default transforms where the prior's support allows them
+            low = dict(zip(names, lower))
+            kinds = {n: k for n, k in default_reparam(names).items() if low[n] > 0}
+        else:
+            kinds = self.reparam
         if not kinds:
             return None
-        lower = np.asarray(model.prior_transform(np.zeros(ndim)), dtype=float)
         try:
             return Reparametrisation(names, kinds, lower=lower)
         except (TypeError, ValueError) as exc:
