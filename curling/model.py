@@ -112,7 +112,7 @@ class Model:
         mass_names = [n for n in priors if n.partition(".")[0] in mass.names]
         self.fast = FastMass(mass, mass_names)
         provisional = tuple(priors)
-        context = ModelContext(mass, provisional, self.fast)
+        context = ModelContext(mass, provisional, self.fast, self.likelihoods)
         for lk in self.likelihoods:
             lk.setup(context)
             for k, p in dict(getattr(lk, "nuisance", {}) or {}).items():

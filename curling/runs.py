@@ -131,9 +131,11 @@ def build_model(run: str | os.PathLike | RunDir, likelihood: str | list[str],
     The mass model, the free parameters and their priors come from ``model.json`` (by default
     the paper's: Halo1's 7 parameters and Omega_m, w, paper Sect. 4), changed by the
     likelihood classes that define ``fit_priors(priors, model_file)`` (the time-delay
-    likelihood frees H0 and fixes Omega_m and w); each likelihood is built by its plugin class
-    (:meth:`curling.likelihoods.Likelihood.from_run`) from the observations and the model file
-    (the pixelated likelihood's source model).
+    likelihood frees H0 and fixes Omega_m and w); a class that defines ``fit_options(classes)``
+    gets those default constructor options for the fit's combination of likelihoods (the
+    time-delay likelihood marginalises over its source without a point-image term); each
+    likelihood is built by its plugin class (:meth:`curling.likelihoods.Likelihood.from_run`)
+    from the observations and the model file (the pixelated likelihood's source model).
 
     Parameters
     ----------
@@ -160,6 +162,7 @@ def build_model(run: str | os.PathLike | RunDir, likelihood: str | list[str],
     mf = cluster if isinstance(cluster, ModelFile) else run.model_file()
     data = run.data() if observations is None else observations
     per = split_likelihood_options(classes, likelihood_options)
+    per = [{**d, **o} for d, o in zip(fit_defaults(classes), per)]
     lks = [plugins.likelihood_from_run(c, run, mf, data, o) for c, o in zip(classes, per)]
     if free is None:
         free = mf.priors()
@@ -168,6 +171,26 @@ def build_model(run: str | os.PathLike | RunDir, likelihood: str | list[str],
             if callable(adjust):
                 free = adjust(free, mf)
     return Model(model_mass(mf), lks, free=dict(free)), (mf if cluster is None else cluster)
+
+
+def fit_defaults(classes: list[Any]) -> list[dict[str, Any]]:
+    """The default constructor options of each likelihood class in a fit with these classes
+    (``cls.fit_options(classes)`` where a class defines it, e.g. the time-delay likelihood
+    marginalises over its source when no point-image term fits the positions).
+
+    Parameters
+    ----------
+    classes : list of likelihood classes
+
+    Returns
+    -------
+    list of dict, one per class
+    """
+    out = []
+    for c in classes:
+        hook = getattr(c, "fit_options", None)
+        out.append(dict(hook(classes)) if callable(hook) else {})
+    return out
 
 
 def split_likelihood_options(classes: list[Any],
@@ -307,6 +330,8 @@ def fit(run: str | os.PathLike | RunDir, likelihood: str | list[str] = "image_pl
     record = getattr(cls, "fit_record", None)
     meta = {"format": 1, "likelihood": likelihood, "sampler": sampler,
             "likelihood_options": lk_opts,
+            "likelihood_defaults": dict(zip(_names(likelihood), fit_defaults(
+                [plugins.likelihood_class(n) for n in _names(likelihood)]))),
             "options": {k: v for k, v in opts.items() if k not in ("start", "progress")},
             "start": start, "seed": seed, "processes": processes, "seconds": dt,
             **best,

@@ -40,12 +40,16 @@ class ModelContext:
         points (D_ls/D_s = 1).
     cosmology : Cosmology
         The fiducial cosmology (it fixes the kpc -> arcsec conversion).
+    likelihoods : tuple
+        All likelihoods of the Model (this one included), e.g. to refuse a combination that
+        counts the same data twice.
     """
 
-    def __init__(self, mass, free_names, fast):
+    def __init__(self, mass, free_names, fast, likelihoods=()):
         self.mass = mass
         self.free_names = tuple(free_names)
         self.fast = fast
+        self.likelihoods = tuple(likelihoods)
         self.cosmology = mass.cosmology
         self.z_lens = mass.z_lens
 

@@ -36,6 +36,30 @@ Where the delays are evaluated (``positions``):
   has no image.
 
 ``lnL = -0.5 sum_i (dt_model_i - dt_obs_i)^2 / sigma_i^2 - sum_i ln(sqrt(2 pi) sigma_i)``.
+
+The source position (``source``):
+
+* ``"barycentre"`` (default): ``beta`` is the barycentre ``beta_0`` of the observed images mapped
+  to the source plane, the image-plane likelihood's model source; the positional noise of the
+  images enters the delays only through it and is not propagated (with an ``image_plane`` term
+  over the same family, the positions constrain the mass model and ``beta_0`` together).
+* ``"marginal"``: the likelihood of the delays *and* of the observed positions of the point
+  images (their ``sigma``), marginalised over the source position ``beta`` with a uniform prior
+  (one per arcsec^2), linearised about ``beta_0``. With ``delta = beta - beta_0`` the predicted
+  images move by ``A_j^-1 delta`` (``A`` the lens Jacobian at the predicted image, ``f = D_ls/D_s``
+  included) and, as the Fermat potential is stationary at an image, the delay ``dt_i = D_dt/c
+  (tau_i - tau_ref)`` by ``D_dt/c (theta_ref - theta_i) . delta`` exactly to first order. The
+  residuals ``r`` (positions ``theta_obs - theta(beta_0)``, delays ``dt_obs - dt(beta_0)``), their
+  Jacobian ``J`` in ``delta`` and weights ``W`` (inverse variances) give, per point source,
+
+      F = J^T W J  (2 x 2),  b = J^T W r,
+      lnL = -0.5 (r^T W r - b^T F^-1 b) + ln(2 pi) - 0.5 ln det F - norms,
+
+  the exact Gaussian integral over ``delta`` (docs/time_delays.md, where it is checked against a
+  brute-force integral over ``beta`` with exact image solves). For a fit without another term
+  on the positions of the point images (e.g. with the pixelated likelihood): combined with an
+  ``image_plane`` (or any point-image) term over the same family the positions would be counted
+  twice, and the Model refuses it.
 """
 from __future__ import annotations
 
@@ -53,9 +77,10 @@ from ..mass.profiles import add_deflection, add_scalar, empty_block
 from .base import Likelihood
 from .image_plane import PREDICTIONS, ImagePlane
 
-__all__ = ["TimeDelay", "POSITIONS"]
+__all__ = ["TimeDelay", "POSITIONS", "SOURCES"]
 
 POSITIONS = ("predicted", "observed")
+SOURCES = ("barycentre", "marginal")
 
 
 class TimeDelay(Likelihood):
@@ -83,12 +108,18 @@ class TimeDelay(Likelihood):
     exact_radius : float, arcsec
         Fixed lenses closer than this to an observed image are always evaluated exactly
         (default 5).
+    source : {"barycentre", "marginal"}
+        The point source's position: the barycentre of the observed images mapped to the source
+        plane (default), or marginalised over, the likelihood then including the positions of
+        the point images (module docstring; ``"marginal"`` needs ``positions="predicted"`` and
+        no other term on the positions of the same family).
     """
 
     name = "time_delay"
 
     def __init__(self, images, delays, positions="predicted", tol=1e-10, maxiter=50,
-                 r_floor=1e-6, taylor_radius=2.0, taylor_step=0.5, exact_radius=5.0):
+                 r_floor=1e-6, taylor_radius=2.0, taylor_step=0.5, exact_radius=5.0,
+                 source="barycentre"):
         if not isinstance(images, Images):
             raise TypeError(f"time_delay: images must be a curling.Images catalogue, got "
                             f"{type(images).__name__}")
@@ -100,6 +131,11 @@ class TimeDelay(Likelihood):
         if positions not in POSITIONS:
             raise ValueError(f"time_delay: positions must be one of {POSITIONS}, got "
                              f"{positions!r}")
+        if not isinstance(source, str) or source not in SOURCES:
+            raise ValueError(f"time_delay: source must be one of {SOURCES}, got {source!r}")
+        if source == "marginal" and positions != "predicted":
+            raise ValueError(f"time_delay: source='marginal' moves the predicted images with the "
+                             f"source: it needs positions='predicted', got {positions!r}")
         for nm, v in (("taylor_radius", taylor_radius), ("taylor_step", taylor_step),
                       ("exact_radius", exact_radius)):
             if isinstance(v, bool) or not isinstance(v, (int, float)) or not 0 <= v < math.inf:
@@ -129,6 +165,7 @@ class TimeDelay(Likelihood):
         self.images = images
         self.delays = tuple(rows)
         self.positions = positions
+        self.source = source
         self.nuisance = {}
         #: the point-source families, in the order of the delay records
         self.families = Images([Family(f.name, f.z, f.x, f.y, f.sigma, f.ids) for f in fams])
@@ -149,11 +186,19 @@ class TimeDelay(Likelihood):
                                         for k, r in enumerate(rows)])
         self._all_obs = np.concatenate(self._obs)
         self._all_inv = np.concatenate(self._inv_s)
+        s = self._solver
+        #: the normalisation of the positions' Gaussians (source="marginal")
+        self._pos_norm = 0.5 * float(np.sum(np.log(4.0 * math.pi ** 2 * s.sigma ** 4)))
+        self._inv_s2_pos = 1.0 / s.sigma ** 2
 
     def setup(self, context):
         """Cache the fixed deflection (and potential) at the observed images and the fiducial
         distances; for all-dPIE models split the fixed lenses into near and far ones and cache
-        the Taylor coefficients of the far ones (module docstring)."""
+        the Taylor coefficients of the far ones (module docstring); with
+        ``source="marginal"``, refuse another term of the Model on the positions of the same
+        point images (``context.likelihoods``)."""
+        if self.source == "marginal":
+            self._check_positions_once(getattr(context, "likelihoods", ()))
         self._solver.setup(context)
         fast = context.fast
         self._fast = fast
@@ -199,6 +244,30 @@ class TimeDelay(Likelihood):
         self._shared_index = None
         self._shared_take = None
 
+    def _check_positions_once(self, likelihoods):
+        """ValueError when another point-image likelihood of the Model fits the observed
+        positions of one of our families (they would be counted twice)."""
+        mine = {(f.name, f.x.tobytes(), f.y.tobytes()) for f in self.families}
+        for lk in likelihoods:
+            if lk is self or getattr(lk, "kind", "point") != "point":
+                continue
+            if isinstance(lk, TimeDelay):
+                if lk.source != "marginal":
+                    continue  # no positional term
+                cat = lk.families
+            else:
+                cat = getattr(lk, "images", None)
+            if not isinstance(cat, Images):
+                continue
+            both = sorted(f.name for f in cat if (f.name, f.x.tobytes(), f.y.tobytes()) in mine)
+            if both:
+                raise ValueError(
+                    f"time_delay: source='marginal' includes the positions of the point images of "
+                    f"the families {both}, which the likelihood {getattr(lk, 'name', lk)!r} of "
+                    f"the same Model fits too: they would be counted twice. Use "
+                    f"source='barycentre' with a point-image likelihood, or leave the families "
+                    f"out of it (docs/time_delays.md)")
+
     def _shared(self, state):
         """The predicted images of our families left in ``state.shared`` by an image-plane
         likelihood of this call (:data:`~curling.likelihoods.image_plane.PREDICTIONS`), or
@@ -218,7 +287,8 @@ class TimeDelay(Likelihood):
 
     def _points(self, state):
         """The predicted images (arcsec), shared or solved; None when one is not reproduced."""
-        got = self._shared(state)  # (shared predictions are all finite)
+        got = self._shared(state) if self.source != "marginal" else None
+        # (shared predictions are all finite)
         if got is None:
             got = self._solver.predict(state)
             if np.isnan(got[0]).any():
@@ -236,15 +306,16 @@ class TimeDelay(Likelihood):
             return C_KM_S / h0 * chi / (1.0 + self._zl)
         return self._dl_h0 / h0
 
-    def _fermat(self, state):
-        """Fermat potentials (arcsec^2) at the evaluation points, or None (no counterpart)."""
+    def _fermat(self, state, points=None):
+        """Fermat potentials (arcsec^2) at the evaluation points (``points``: the predicted
+        images, when already solved), or None (no counterpart)."""
         packs = state.packs
         if self._compiled:
             c = self._solver._cache
             if self.positions == "observed":
                 x, y = c.x, c.y
             else:
-                got = self._points(state)
+                got = self._points(state) if points is None else points
                 if got is None:
                     return None
                 x, y = got
@@ -262,7 +333,7 @@ class TimeDelay(Likelihood):
             psi = self._psi0.copy()
             add_scalar(packs, x, y, "potential", psi)
         else:
-            got = self._points(state)
+            got = self._points(state) if points is None else points
             if got is None:
                 return None
             x, y = got
@@ -295,7 +366,11 @@ class TimeDelay(Likelihood):
         return out
 
     def log_likelihood(self, state):
-        """Gaussian log-likelihood of the delays (``-inf`` when an image is not reproduced)."""
+        """Gaussian log-likelihood of the delays (``-inf`` when an image is not reproduced);
+        with ``source="marginal"`` of the delays and the positions, marginalised over the
+        source position (module docstring)."""
+        if self.source == "marginal":
+            return self._log_marginal(state)[0]
         days = (1.0 + self._zl) * self._d_l(state.params) * DAYS_PER_MPC_ARCSEC2
         if self._compiled:
             c = self._solver._cache
@@ -321,6 +396,68 @@ class TimeDelay(Likelihood):
         chi2 = delay_chi2(tau, self._all_idx, self._all_ref, self._all_rec, scale, self._all_obs,
                           self._all_inv)
         return -0.5 * chi2 - self._norm
+
+    def _log_marginal(self, state):
+        """``(lnL, delta)``: the log-likelihood of the delays and positions marginalised over
+        the source (``source="marginal"``, module docstring) and the most probable offsets
+        ``delta`` (arcsec, (nrec, 2)) of the sources from the barycentres."""
+        got = self._points(state)
+        if got is None:
+            return -math.inf, None
+        x, y = got
+        tau = self._fermat(state, got)
+        s = self._solver
+        hxx, hxy, hyy = state.fast.hessian_unit(np.ascontiguousarray(x), np.ascontiguousarray(y),
+                                                state.packs)
+        days = (1.0 + self._zl) * self._d_l(state.params) * DAYS_PER_MPC_ARCSEC2
+        f = state.dls_ds[self._fam]
+        a11, a22, a12 = 1.0 - f * hxx, 1.0 - f * hyy, -f * hxy
+        det = a11 * a22 - a12 * a12
+        # M = A^-1 (symmetric): how the predicted images move with the source
+        m11, m22, m12 = a22 / det, a11 / det, -a12 / det
+        w = self._inv_s2_pos
+        rx, ry = s.x - x, s.y - y
+        nrec = len(self.delays)
+        ln = 0.0
+        delta = np.empty((nrec, 2))
+        for k in range(nrec):
+            sel = slice(s.start[k], s.start[k + 1])
+            wk, p11, p22, p12 = w[sel], m11[sel], m22[sel], m12[sel]
+            qx, qy = rx[sel], ry[sel]
+            f11 = float(np.sum(wk * (p11 * p11 + p12 * p12)))
+            f22 = float(np.sum(wk * (p12 * p12 + p22 * p22)))
+            f12 = float(np.sum(wk * p12 * (p11 + p22)))
+            b1 = float(np.sum(wk * (p11 * qx + p12 * qy)))
+            b2 = float(np.sum(wk * (p12 * qx + p22 * qy)))
+            c2 = float(np.sum(wk * (qx * qx + qy * qy)))
+            sc = days / state.dls_ds[k]
+            i, r = self._idx[k], self._ref[k]
+            gx, gy = sc * (x[r] - x[i]), sc * (y[r] - y[i])
+            wt = self._inv_s[k] ** 2
+            rt = self._obs[k] - sc * (tau[i] - tau[r])
+            f11 += float(np.sum(wt * gx * gx))
+            f22 += float(np.sum(wt * gy * gy))
+            f12 += float(np.sum(wt * gx * gy))
+            b1 += float(np.sum(wt * gx * rt))
+            b2 += float(np.sum(wt * gy * rt))
+            c2 += float(np.sum(wt * rt * rt))
+            dF = f11 * f22 - f12 * f12
+            if not (dF > 0 and math.isfinite(dF)):
+                return -math.inf, None
+            delta[k] = ((f22 * b1 - f12 * b2) / dF, (f11 * b2 - f12 * b1) / dF)
+            c2 -= (f22 * b1 * b1 - 2.0 * f12 * b1 * b2 + f11 * b2 * b2) / dF
+            ln += -0.5 * c2 + math.log(2.0 * math.pi) - 0.5 * math.log(dF)
+        out = ln - self._norm - self._pos_norm
+        return (out if math.isfinite(out) else -math.inf), delta
+
+    def source_offsets(self, state):
+        """The most probable offsets (arcsec, array (nrec, 2)) of the point sources from the
+        barycentres of their images mapped to the source plane, at ``state``
+        (``source="marginal"``; None when an image is not reproduced)."""
+        if self.source != "marginal":
+            raise ValueError(f"time_delay: source_offsets needs source='marginal', this "
+                             f"likelihood has source={self.source!r}")
+        return self._log_marginal(state)[1]
 
     #: the prior of H0 (km/s/Mpc) in fits of run directories (:meth:`fit_priors`)
     H0_PRIOR = (40.0, 100.0)
@@ -348,6 +485,26 @@ class TimeDelay(Likelihood):
                if k not in ("cosmology.omega_m", "cosmology.w")}
         out["cosmology.h0"] = Uniform(*cls.H0_PRIOR)
         return out
+
+    @classmethod
+    def fit_options(cls, classes):
+        """Default constructor options in a fit of a run directory (``curling fit``,
+        :func:`curling.runs.build_model`) with these likelihood classes: ``source="marginal"``
+        when no other likelihood of the fit is one of point images (e.g. with the pixelated
+        likelihood alone: the positional errors of the point images are then propagated into the
+        delays), otherwise none (the image-plane term fits the positions).
+
+        Parameters
+        ----------
+        classes : list of likelihood classes
+            The likelihoods of the fit (this one included).
+
+        Returns
+        -------
+        dict
+        """
+        point = [c for c in classes if c is not cls and getattr(c, "kind", "point") == "point"]
+        return {} if point else {"source": "marginal"}
 
     @classmethod
     def for_cluster(cls, cluster, observations=None, **options):
