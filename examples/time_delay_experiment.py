@@ -100,13 +100,18 @@ def point_fit(run, s, seed, quiet):
     return finished(run.fit_dir(POINT, "emcee"), s)
 
 
-def pixel_fit(run, s, seed, search_iter, quiet):
+def pixel_fit(run, s, seed, search_iter, quiet, max_seconds=None):
     """time_delay + pixelated through :func:`curling.runs.fit` (blind start: the staged search,
-    its Nelder-Mead on the pixelated likelihood limited to ``search_iter`` iterations per run)."""
+    its Nelder-Mead on the pixelated likelihood limited to ``search_iter`` iterations per run;
+    the time-delay term marginalises over the supernova's position, the default of ``curling
+    fit`` without a point-image term). ``max_seconds`` stops the chain (a checkpoint: run again
+    to resume)."""
     done = finished(run.fit_dir(PIXEL, "emcee"), s)
     if done:
         return done
     opts = {"nwalkers": s["nwalkers"], "nsteps": s["nsteps"], "burn": None, "converge": True}
+    if max_seconds:
+        opts["max_seconds"] = float(max_seconds)
     fit(run, PIXEL, "emcee", opts, start="search", seed=seed, progress=not quiet,
         search_options={"target_maxiter": search_iter})
     return finished(run.fit_dir(PIXEL, "emcee"), s)
@@ -202,6 +207,9 @@ def main(argv=None):
     ap.add_argument("--pixel-steps", type=int,
                     help="step limit of the pixelated fit (default 1500: with the search ~45 "
                          "min at ~90 ms a call); it stops earlier only if converged")
+    ap.add_argument("--pixel-max-seconds", type=float,
+                    help="stop the pixelated chain after this many seconds (it resumes from its "
+                         "checkpoint when run again)")
     ap.add_argument("--pixel-search-iter", type=int,
                     help="Nelder-Mead iterations of the search on the pixelated likelihood, per "
                          "run (default 1500)")
@@ -234,7 +242,8 @@ def main(argv=None):
     jobs = [(POINT_NAME, not args.skip_point, point, lambda: point_fit(run, point, args.seed,
                                                                         args.quiet)),
             (PIXEL_NAME, not args.skip_pixelated, pixel,
-             lambda: pixel_fit(run, pixel, args.seed, search_iter, args.quiet)),
+             lambda: pixel_fit(run, pixel, args.seed, search_iter, args.quiet,
+                               args.pixel_max_seconds)),
             (OM_NAME, args.free_omega_m, free_om,
              lambda: free_omega_m_fit(run, free_om, args.seed, args.quiet))]
     for name, wanted, st, job in jobs:
