@@ -23,10 +23,11 @@ import numpy as np
 
 from ._jit import jit
 from .barycentre import family_barycentres
+from .cosmology import comoving_los
 from .dpie import deflection_dpie_serial, hessian_dpie_serial, potential_dpie_serial
 
-__all__ = ["fermat_dpie", "fermat_chi2_dpie", "taylor_dpie", "taylor_grid_dpie", "delay_chi2",
-           "NTAYLOR"]
+__all__ = ["fermat_dpie", "fermat_chi2_dpie", "delay_chi2_dpie", "taylor_dpie",
+           "taylor_grid_dpie", "delay_chi2", "NTAYLOR"]
 
 #: coefficients per point: psi, psi_x, psi_y, psi_xx, psi_xy, psi_yy, psi_xxx, psi_xxy,
 #: psi_xyy, psi_yyy
@@ -162,11 +163,20 @@ def fermat_dpie(xo, yo, ax0, ay0, xp, yp, fam, nfam, f_fam, taylor, step, far_ro
     int : the number of images at which the far rows were evaluated exactly.
     """
     n = xo.size
-    ax = ax0.copy()
-    ay = ay0.copy()
+    return _fermat_into(xo, yo, ax0, ay0, xp, yp, fam, nfam, f_fam, taylor, step, far_rows,
+                        near_rows, free_rows, tau, np.empty(n), np.empty(n), np.empty(n))
+
+
+@jit
+def _fermat_into(xo, yo, ax0, ay0, xp, yp, fam, nfam, f_fam, taylor, step, far_rows, near_rows,
+                 free_rows, tau, ax, ay, psi):
+    """:func:`fermat_dpie` with its work arrays ``ax``, ``ay``, ``psi`` (float64 (n,)) given."""
+    n = xo.size
+    ax[:] = ax0
+    ay[:] = ay0
     _defl(xo, yo, free_rows, ax, ay)
     bbx, bby = family_barycentres(xo, yo, ax, ay, fam, f_fam, nfam)
-    psi = np.zeros(n)
+    psi[:] = 0.0
     half = (taylor.shape[1] - 1) // 2
     nexact = 0
     for i in range(n):
@@ -230,6 +240,36 @@ def fermat_chi2_dpie(xo, yo, ax0, ay0, xp, yp, fam, nfam, f_fam, taylor, step, f
     """
     fermat_dpie(xo, yo, ax0, ay0, xp, yp, fam, nfam, f_fam, taylor, step, far_rows, near_rows,
                 free_rows, tau)
+    c2 = 0.0
+    for j in range(idx.size):
+        k = fam[idx[j]]
+        r = (days / f_fam[k] * (tau[idx[j]] - tau[ref[j]]) - obs[j]) * inv_s[j]
+        c2 += r * r
+    return c2
+
+
+@jit
+def delay_chi2_dpie(xo, yo, ax0, ay0, xp, yp, fam, nfam, f_fam, taylor, step, far_rows,
+                    near_rows, free_rows, work, k_days, z_l, h0, om, w, dl_h0, cosmo_free, c_km_s,
+                    idx, ref, obs, inv_s):
+    """:func:`fermat_chi2_dpie` with ``D_l`` computed inside and preallocated work arrays (one
+    compiled call of the time-delay likelihood, no allocation of its own).
+
+    ``work`` : float64 (4, n), the Fermat potentials are left in ``work[0]``. ``D_l`` (Mpc) is
+    ``dl_h0 / h0`` (``dl_h0``: D_l times H0 of the fiducial cosmology, Mpc km/s/Mpc) when
+    ``cosmo_free`` is False, else ``c / H0 chi(0, z_l) / (1 + z_l)`` in a flat wCDM cosmology
+    (``om``, ``w``; :func:`curling.kernels.cosmology.comoving_los`, ``c_km_s`` in km/s); then
+    ``days = k_days D_l`` (``k_days`` = ``(1 + z_l)`` days per (Mpc arcsec^2)). The other
+    arguments are those of :func:`fermat_chi2_dpie`. Returns chi2.
+    """
+    if cosmo_free:
+        d_l = c_km_s / h0 * comoving_los(0.0, z_l, om, 1.0 - om, w, 0.0) / (1.0 + z_l)
+    else:
+        d_l = dl_h0 / h0
+    days = k_days * d_l
+    tau = work[0]
+    _fermat_into(xo, yo, ax0, ay0, xp, yp, fam, nfam, f_fam, taylor, step, far_rows, near_rows,
+                 free_rows, tau, work[1], work[2], work[3])
     c2 = 0.0
     for j in range(idx.size):
         k = fam[idx[j]]

@@ -71,7 +71,7 @@ from .._constants import C_KM_S
 from ..data.images import Family, Images
 from ..data.time_delays import TimeDelays
 from ..kernels.cosmology import comoving_los
-from ..kernels.time_delay import NTAYLOR, delay_chi2, fermat_chi2_dpie, fermat_dpie, taylor_grid_dpie
+from ..kernels.time_delay import NTAYLOR, delay_chi2, delay_chi2_dpie, fermat_dpie, taylor_grid_dpie
 from ..mass.model import DAYS_PER_MPC_ARCSEC2
 from ..mass.profiles import add_deflection, add_scalar, empty_block
 from .base import Likelihood
@@ -240,6 +240,15 @@ class TimeDelay(Likelihood):
                                      self._taylor)
             self._no_rows = empty_block("dpie")
             self._tau = np.empty(c.x.size)
+            #: the arguments of the compiled call that do not change from call to call
+            self._work = np.empty((4, c.x.size))
+            self._k_days = (1.0 + self._zl) * DAYS_PER_MPC_ARCSEC2
+            self._nrec = int(self.redshifts.size)
+            self._obs_xy = (c.x, c.y)
+            self._head = (c.x, c.y, c.ax0, c.ay0)
+            self._mid = (self._taylor, self._step, self._far_rows, self._near_rows)
+            self._tail = (self._dl_h0, self._free_om or self._free_w, C_KM_S, self._all_idx,
+                          self._all_ref, self._all_obs, self._all_inv)
         #: the last index of shared predictions that held our families, and where they are
         self._shared_index = None
         self._shared_take = None
@@ -371,24 +380,25 @@ class TimeDelay(Likelihood):
         source position (module docstring)."""
         if self.source == "marginal":
             return self._log_marginal(state)[0]
-        days = (1.0 + self._zl) * self._d_l(state.params) * DAYS_PER_MPC_ARCSEC2
         if self._compiled:
-            c = self._solver._cache
             if self.positions == "observed":
-                x, y = c.x, c.y
+                x, y = self._obs_xy
             else:
                 got = self._points(state)
                 if got is None:
                     return -math.inf
                 x, y = got
             free = state.packs.get("dpie")
-            chi2 = fermat_chi2_dpie(c.x, c.y, c.ax0, c.ay0, x, y, self._fam, self.redshifts.size,
-                                    state.dls_ds, self._taylor, self._step, self._far_rows,
-                                    self._near_rows,
-                                    self._no_rows if free is None else free.block, self._tau,
-                                    days, self._all_idx, self._all_ref, self._all_obs,
-                                    self._all_inv)
+            p = state.params
+            # one compiled call, D_l inside it; the constant arguments bound in setup
+            chi2 = delay_chi2_dpie(*self._head, x, y, self._fam, self._nrec, state.dls_ds,
+                                   *self._mid, self._no_rows if free is None else free.block,
+                                   self._work, self._k_days, self._zl,
+                                   p.get("cosmology.h0", self._h0),
+                                   p.get("cosmology.omega_m", self._om),
+                                   p.get("cosmology.w", self._w), *self._tail)
             return -0.5 * chi2 - self._norm
+        days = (1.0 + self._zl) * self._d_l(state.params) * DAYS_PER_MPC_ARCSEC2
         tau = self._fermat(state)
         if tau is None:
             return -math.inf
