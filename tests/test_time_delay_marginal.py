@@ -220,3 +220,20 @@ def test_fit_defaults_marginal_without_a_point_image_term():
     assert fit_defaults([pix, td]) == [{}, {"source": "marginal"}]
     assert fit_defaults([td]) == [{"source": "marginal"}]
     assert fit_defaults([ip, td]) == [{}, {}]
+
+
+@pytest.mark.slow
+def test_curling_fit_model_of_pixelated_and_time_delay_marginalises(tmp_path):
+    """``curling fit DIR --likelihood pixelated --likelihood time_delay`` builds the marginal
+    time-delay term; next to image_plane the barycentre one; an explicit option wins."""
+    from curling import clusters
+    from curling.runs import build_model
+    clusters.load("macs0138", 0).save(tmp_path)
+    model, _ = build_model(tmp_path, ["pixelated", "time_delay"])
+    assert model.likelihoods[1].source == "marginal"
+    assert "cosmology.h0" in model.param_names
+    model, _ = build_model(tmp_path, ["image_plane", "time_delay"])
+    assert model.likelihoods[1].source == "barycentre"
+    model, _ = build_model(tmp_path, ["pixelated", "time_delay"],
+                           likelihood_options={"source": "barycentre"})
+    assert model.likelihoods[1].source == "barycentre"
