@@ -19,10 +19,11 @@ Nelder-Mead on the fit's own, walkers drawn from the local curvature; no truth i
    (``curling fit``'s short setting: run until converged, 50 tau with tau stable to 3 %, at
    most S steps, the first 30 % discarded);
 2. ``time_delay + pixelated`` through :func:`curling.runs.fit` (the same fit as ``curling fit
-   --likelihood pixelated --likelihood time_delay --start search``), with a budget on the
-   search's Nelder-Mead iterations on the pixelated likelihood (``--pixel-search-iter``: it
-   costs ~50-100 ms a call) and a fixed step limit (``--pixel-steps``): it stops earlier only
-   if converged;
+   --likelihood pixelated --likelihood time_delay --start search``: the time-delay term
+   marginalises over the supernova's position, ``source="marginal"``, docs/time_delays.md),
+   with a budget on the search's Nelder-Mead iterations on the pixelated likelihood
+   (``--pixel-search-iter``: it costs ~50-100 ms a call), a step limit (``--pixel-steps``; it
+   stops earlier if converged) and optionally a wall-time budget (``--pixel-max-seconds``);
 3. with ``--free-omega-m``: the point fit with Omega_m free as well (uniform in 0.05-1, the
    paper's prior; w fixed), the paper's second case, through the Python API.
 
