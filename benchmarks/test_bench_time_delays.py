@@ -2,7 +2,8 @@
 A2744-like cluster with its 223 members (halo1's 7 parameters, (omega_m, w) and H0 free) and on
 the MACS0138-like lensed-supernova mock (halo1's 7 parameters and H0 free, Omega_m fixed: the
 experiment of docs/time_delays.md), and on the latter the pixelated likelihood alone and with the
-time-delay term (its per-call cost sets the length of the pixelated fit of docs/time_delays.md).
+time-delay term, barycentre and marginal source (its per-call cost sets the length of the
+pixelated fit of docs/time_delays.md).
 
 Target: the time-delay term adds <= 10 % to the image-plane call (not asserted: compare the rows
 of one group, measured in the same run). Reference row: one elliptical dPIE deflection on
@@ -132,5 +133,15 @@ def test_macs0138_pixelated_only(benchmark, macs0138):
 @pytest.mark.benchmark(group="log_prob-time_delay-macs0138-pixelated")
 def test_macs0138_pixelated_and_time_delay(benchmark, macs0138):
     m = Model(macs0138.mass, [Pixelated.for_cluster(macs0138), TimeDelay.for_cluster(macs0138)],
+              _priors_h0(macs0138))
+    _run(benchmark, m, macs0138)
+
+
+@pytest.mark.benchmark(group="log_prob-time_delay-macs0138-pixelated")
+def test_macs0138_pixelated_and_time_delay_marginal(benchmark, macs0138):
+    """The pixelated fit's time-delay term as ``curling fit`` builds it: marginalised over the
+    supernova's position (its own solves and the Hessian at the predicted images)."""
+    m = Model(macs0138.mass, [Pixelated.for_cluster(macs0138),
+                              TimeDelay.for_cluster(macs0138, source="marginal")],
               _priors_h0(macs0138))
     _run(benchmark, m, macs0138)
