@@ -229,6 +229,18 @@ def delay_chi2(tau, idx, ref, rec, scale, obs, inv_s):
 
 
 @jit
+def _fam_delay_chi2(tau, days, f_fam, fam, idx, ref, obs, inv_s):
+    """chi2 of the delays ``days / f_fam[family] * (tau[idx] - tau[ref])`` against ``obs`` (days),
+    ``inv_s`` = 1 / sigma (1/days), summed in order."""
+    c2 = 0.0
+    for j in range(idx.size):
+        k = fam[idx[j]]
+        r = (days / f_fam[k] * (tau[idx[j]] - tau[ref[j]]) - obs[j]) * inv_s[j]
+        c2 += r * r
+    return c2
+
+
+@jit
 def fermat_chi2_dpie(xo, yo, ax0, ay0, xp, yp, fam, nfam, f_fam, taylor, step, far_rows,
                      near_rows, free_rows, tau, days, idx, ref, obs, inv_s):
     """:func:`fermat_dpie` then :func:`delay_chi2` in one call (one point source per family).
@@ -240,12 +252,7 @@ def fermat_chi2_dpie(xo, yo, ax0, ay0, xp, yp, fam, nfam, f_fam, taylor, step, f
     """
     fermat_dpie(xo, yo, ax0, ay0, xp, yp, fam, nfam, f_fam, taylor, step, far_rows, near_rows,
                 free_rows, tau)
-    c2 = 0.0
-    for j in range(idx.size):
-        k = fam[idx[j]]
-        r = (days / f_fam[k] * (tau[idx[j]] - tau[ref[j]]) - obs[j]) * inv_s[j]
-        c2 += r * r
-    return c2
+    return _fam_delay_chi2(tau, days, f_fam, fam, idx, ref, obs, inv_s)
 
 
 @jit
@@ -270,9 +277,4 @@ def delay_chi2_dpie(xo, yo, ax0, ay0, xp, yp, fam, nfam, f_fam, taylor, step, fa
     tau = work[0]
     _fermat_into(xo, yo, ax0, ay0, xp, yp, fam, nfam, f_fam, taylor, step, far_rows, near_rows,
                  free_rows, tau, work[1], work[2], work[3])
-    c2 = 0.0
-    for j in range(idx.size):
-        k = fam[idx[j]]
-        r = (days / f_fam[k] * (tau[idx[j]] - tau[ref[j]]) - obs[j]) * inv_s[j]
-        c2 += r * r
-    return c2
+    return _fam_delay_chi2(tau, days, f_fam, fam, idx, ref, obs, inv_s)
