@@ -354,7 +354,7 @@ GUESS_DECAY = 0.9
 PATCH_MAX = 0.02
 
 
-def bad_limit(lk):
+def _rendered_pixels(lk):
     """The number of pixels the fast render computed in the last call (not empty)."""
     f = lk._fast
     return max(1, (f.ntiles - f.last_n_empty_tiles) * f.tile * f.tile)
@@ -408,7 +408,7 @@ def free_chi2(lk, state):
             guess[:] = np.maximum(np.maximum(GUESS_FACTOR * a, GUESS_DECAY * guess),
                                   light.flux_floor)
             return chi2
-        if psf or bad.size > PATCH_MAX * bad_limit(lk):
+        if psf or bad.size > PATCH_MAX * _rendered_pixels(lk):
             # many pixels (or a PSF): render the sum again at grown guesses
             low = a > guess
             guess[low] = GUESS_FACTOR * a[low]
