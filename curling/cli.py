@@ -361,7 +361,8 @@ def _fit_arguments(p):
                         "likelihood, Nelder-Mead on the fit's own; a pixelated fit climbs the image-plane "
                         "likelihood in between) and starts the walkers around "
                         "its mode with the spread of the local curvature; 'map' around a "
-                        "multi-start MAP fit; 'prior' drawn from the prior; 'truth' a small ball "
+                        "multi-start MAP fit (source plane, refined through the same chain of "
+                        "likelihoods); 'prior' drawn from the prior; 'truth' a small ball "
                         "around the input values of truth.json (for tests and comparisons only: "
                         "it knows the answer)")
     p.add_argument("--seed", type=_seed, default=0, metavar="N", help="sampler seed (default 0)")

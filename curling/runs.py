@@ -361,28 +361,36 @@ def _best_fit_numbers(model, res):
     return {"lnL_best": float(res.log_likelihood[b]), "chi2_best": chi2}
 
 
-def _map_start(run, model, likelihood, seed, presearch="source_plane", cluster=None):
+def _map_start(run, model, likelihood, seed, cluster=None):
     """A MAP fit to start the walkers.
 
-    First on the cheap ``presearch`` likelihood (source plane: finite almost everywhere) from 8
-    prior draws, then refined on the fit's own likelihood from there (the image-plane
-    likelihood is -inf for most prior draws: they lose an image); no refinement when the fit's
-    likelihood is the presearch's.
+    A multi-start fit (8 prior draws) on the first presearch likelihood of the fit
+    (:func:`_presearch_names`: the source plane, finite almost everywhere), then refined in turn
+    on each further presearch likelihood the fit's likelihood classes declare (the image plane
+    before the pixels) and last on the fit's own likelihood, each from the previous optimum
+    (the image-plane likelihood is -inf for most prior draws: they lose an image; the
+    pixelated mode is found from the image-plane optimum, not from the source plane's). No
+    refinement when the fit's likelihood is the source plane.
     """
     import math
 
     from .optimize import find_map
-    pre_model, _ = build_model(run, presearch, cluster, free=model.priors)
-    pre = find_map(pre_model, nstart=8, seed=seed)
-    if _names(likelihood) == _names(presearch):
-        return pre
-    pre_theta = model.theta_from({**start_values(model),
-                                  **dict(zip(pre_model.param_names, pre.theta))})
-    if not model.log_prob(pre_theta) > -math.inf:
-        raise ValueError("the source-plane MAP does not reproduce the observed image "
-                         "configuration under the fit's likelihood; use start='truth' or give "
-                         "start positions")
-    return find_map(model, nstart=0, x0=pre_theta, seed=seed)
+    chain = _presearch_names(likelihood) or [PRESEARCH]
+    pre_model, _ = build_model(run, chain[0], cluster, free=model.priors)
+    res = find_map(pre_model, nstart=8, seed=seed)
+    if _names(likelihood) == _names(chain[0]):
+        return res
+    values, stage = dict(zip(pre_model.param_names, res.theta)), chain[0]
+    for name in chain[1:] + [likelihood]:
+        m = model if name is likelihood else build_model(run, name, cluster, free=model.priors)[0]
+        theta = m.theta_from({**start_values(m), **values})
+        if not m.log_prob(theta) > -math.inf:
+            raise ValueError(f"the {stage} MAP does not reproduce the observed image "
+                             f"configuration under the {' + '.join(_names(name))} likelihood; "
+                             f"use start='search' or give start positions")
+        res = find_map(m, nstart=0, x0=theta, seed=seed)
+        values, stage = dict(zip(m.param_names, res.theta)), " + ".join(_names(name))
+    return res
 
 
 def model_mass(model_file: ModelFile) -> Any:

@@ -185,3 +185,33 @@ def test_blind_map_start(tmp_path):
     # the blind MAP is at least as good as the input model on these noisy data
     truth = model.theta_from(RunDir(run).truth["params"])
     assert model.log_prob(fit.theta) >= model.log_prob(truth) - 5
+
+
+def test_map_start_follows_the_presearch_chain(tmp_path, monkeypatch):
+    """--start map for a pixelated fit: the multi-start fit on the source plane, then refined on
+    the image plane, then on the pixels, each from the previous optimum (the pixelated mode is
+    reached from the image-plane optimum, not from the source plane's)."""
+    from types import SimpleNamespace
+
+    from curling import optimize
+    from curling.cli import main
+    from curling.runs import RunDir, _map_start, build_model
+    run = tmp_path / "run"
+    assert main(["simulate", "a2744", "--modelling-only", "--no-figure", "--out", str(run)]) == 0
+    truth = RunDir(run).truth["params"]
+    calls = []
+
+    def fake_find_map(model, nstart=8, seed=None, x0=None, **kw):
+        names = [type(lk).__name__ for lk in model.likelihoods]
+        theta = model.theta_from(truth) if x0 is None else np.asarray(x0, float) + 1e-6
+        calls.append((names, nstart, None if x0 is None else np.asarray(x0, float)))
+        return SimpleNamespace(theta=theta)
+
+    monkeypatch.setattr(optimize, "find_map", fake_find_map)
+    model, _ = build_model(run, "pixelated")
+    fit = _map_start(RunDir(run), model, "pixelated", seed=1)
+    assert [c[0] for c in calls] == [["SourcePlane"], ["ImagePlane"], ["Pixelated"]]
+    assert [c[1] for c in calls] == [8, 0, 0]
+    # each refinement starts from the previous stage's optimum
+    assert np.allclose(calls[2][2], calls[1][2] + 1e-6)
+    assert np.allclose(fit.theta, calls[2][2] + 1e-6)
