@@ -226,7 +226,7 @@ def render_blocks(bstate, bbound, bexact, nx, ny, bsize, nbx, xc0, yc0, ps, cax0
                   gx, gy, gx0, gy0, h, hxx, hxy, hyy, spread, mfix, sxx, sxy, syy, c2, dmax, q2, q4,
                   blk_m2, blk_e, blk_es, sub_x, sub_y, sub_ax0, sub_ay0, nsub, dlsds, x0, y0, cos_p, sin_p,
                   inv_q, inv_re2, c, b, amp, u_trunc, u_core, cap0, cap1, rcore, rmax, table, gsup,
-                  hsup, rtrunc, jump, tol, area, out, busy, bound, split, bval):
+                  hsup, rtrunc, jump, tol, area, out, busy, bound, split, bval, ne, ne_start):
     """Render the pixels of the non-empty blocks (module docstring), row by row.
 
     Pixel p has centre theta_c and sub-pixels ``theta_j = theta_c + delta_j``; the exact
@@ -328,6 +328,11 @@ def render_blocks(bstate, bbound, bexact, nx, ny, bsize, nbx, xc0, yc0, ps, cax0
         Write each source's light to its own row of ``out``.
     bval : 2-D float64 array (nsrc, nblocks), e-/s per pixel
         From :func:`classify_blocks`: the pixel values of the constant blocks.
+    ne, ne_start : 1-D int64 arrays
+        The non-empty blocks, ascending (``ne``), and where each row of blocks starts in it:
+        block row r holds ``ne[ne_start[r]:ne_start[r + 1]]`` (``ne_start`` has ``ceil(ny /
+        bsize) + 1`` entries). Only their pixels are visited; the arrays of the other pixels are
+        neither read nor written.
     """
     ntask = min(ny, NTASK)
     nsrc = x0.size
@@ -371,7 +376,7 @@ def render_blocks(bstate, bbound, bexact, nx, ny, bsize, nbx, xc0, yc0, ps, cax0
                         table, gsup, hsup, rtrunc, jump, tol, area, out, busy, bound, u, ubits,
                         ebuf, mbits, mf, pa, k1bits, k1f, pb, k2bits, k2f, accs, tx, ty, ax, ay,
                         colx, coly, colsx, colsy, jl, pl, bl, vs, bb, rlo, rhi, ld2, lin, ilo, ihi,
-                        split, bval)
+                        split, bval, ne, ne_start)
 
 
 @jit_fma
@@ -401,7 +406,7 @@ def _render_row(i, bstate, bbound, bexact, nx, bsize, nbx, xc0, yc0, ps, cax0, c
                rcore, rmax, table, gsup, hsup, rtrunc, jump, tol, area, out, busy, bound, u,
                ubits, ebuf, mbits, mf, pa, k1bits, k1f, pb, k2bits, k2f, accs, tx, ty, ax, ay,
                colx, coly, colsx, colsy, jl, pl, bl, vs, bb, rlo, rhi, ld2, lin, ilo, ihi, split,
-               bval):
+               bval, ne, ne_start):
     """One row of :func:`render_blocks` (scratch arrays from the caller; ``accs`` one row per
     row of ``out``)."""
     ngroup = out.shape[0]
@@ -412,21 +417,24 @@ def _render_row(i, bstate, bbound, bexact, nx, bsize, nbx, xc0, yc0, ps, cax0, c
     n = 0
     p0 = i * nx
     nsrc_ = x0.size
-    for j in range(nx):
-        blk = brow + j // bsize
+    br = i // bsize
+    for qb in range(ne_start[br], ne_start[br + 1]):
+        blk = ne[qb]
         st = bstate[blk]
-        if st == CONSTANT:
-            if split:
-                for g in range(ngroup):
-                    out[g, p0 + j] = bval[g, blk]
-            else:
-                tot = 0.0
-                for k in range(nsrc_):
-                    tot += bval[k, blk]
-                out[0, p0 + j] = tot
-        elif st != EMPTY:
-            jl[n] = j
-            n += 1
+        jb = (blk - brow) * bsize
+        for j in range(jb, min(nx, jb + bsize)):
+            if st == CONSTANT:
+                if split:
+                    for g in range(ngroup):
+                        out[g, p0 + j] = bval[g, blk]
+                else:
+                    tot = 0.0
+                    for k in range(nsrc_):
+                        tot += bval[k, blk]
+                    out[0, p0 + j] = tot
+            elif st != EMPTY:
+                jl[n] = j
+                n += 1
     if n == 0:
         return
     # the free deflection at the row's y, interpolated along each node column

@@ -21,7 +21,12 @@ a-priori bound per pixel of its difference to the full ``s x s`` sampling:
    exact one;
 4. the remaining pixels sampled ``s x s`` with the exact free deflection.
 
-Empty tiles cost one ray and a table look-up per source, so the cost follows the lensed light.
+The per-call work follows the lensed light: the blocks are classified first (one ray each) and
+the tiles of the blocks that no light can reach are empty wholesale; only the tiles of the other
+blocks get a ray of their own; only the pixels of the non-empty tiles are visited, and the chi2
+of the empty pixels (a zero model) is cached per tile (:meth:`FastRender.chi2`). The node values,
+the rays and the per-pixel arrays live in buffers kept across calls (a node or ray is marked by the
+lens's generation number when evaluated), so no image-sized array is cleared per call.
 """
 from __future__ import annotations
 
@@ -32,125 +37,16 @@ import numpy as np
 from ..data.pixels import pixel_centers
 from ..kernels import dpie_bounds as _db
 from ..kernels import interp as _ki
-from ..kernels import sersic_tables as _kt
-from ..kernels.fast_render import (
-    CONSTANT,
-    PASSED,
-    PER_PIXEL,
-    classify_blocks,
-    mark_fine,
-    mark_nodes,
-    render_blocks,
-)
+from ..kernels.fast_render import CONSTANT, EMPTY, PASSED, PER_PIXEL, classify_blocks, render_blocks
+from ..kernels.fast_tiles import collect_fine, collect_nodes, tile_zero_chi2, tiles_chi2
 from ..mass.profiles import add_deflection, add_hessian
+from ._render_tables import _cells, _sample_into, curvature_table, source_tables
 
 __all__ = ["FastRender", "curvature_table", "source_tables"]
 
 #: proven-bound forms of the block boxes: direct enclosure of M1 and of the second derivatives of
 #: alpha, direct enclosure of its fourth derivatives
 _FORMS = _db.FORMS_DIRECT | _db.FORMS_FIFTH
-
-
-def curvature_table(pack, rmax, n_table):
-    """``sup_{R >= R_i} (|I''(R)| + |I'(R)|/R)`` at the nodes ``R_i = rmax (i/N)^2`` of
-    :meth:`curling.sources.SersicPack.radial_tables` (e-/s/arcsec^4).
-
-    ``||Hess_beta I|| <= (|I''| + |I'|/R) / q^2`` for ``I(R)``, R the elliptical radius (its
-    Hessian lies between 0 and ``diag(1, 1/q^2)/R``). Outside the core, with ``x = R/R_e``,
-    ``m = 1/n``: ``|I''| + |I'|/R = I b m x^(m-2) (b m x^m + 2 - m) / R_e^2``, decreasing in R
-    for ``n >= 1`` (its logarithmic derivative is at most ``-b m x^(m-1) + (2m - 2)/x``); in the
-    core (``I = cap0 + cap1 (1 - R^2/core^2)``) the Hessian is ``-2 cap1 diag(1, 1/q^2)/core^2``.
-    Sources with ``n < 1`` get inf (no curvature bound: the renderer uses the first-order one).
-
-    Parameters
-    ----------
-    pack : SersicPack
-    rmax : 1-D array (nsrc,), arcsec
-        Last node of each source's table.
-    n_table : int
-        N.
-
-    Returns
-    -------
-    hsup : 2-D array (nsrc, N + 1), e-/s/arcsec^4
-    """
-    N = int(n_table)
-    frac = (np.arange(N + 1) / N) ** 2
-    out = np.empty((len(pack), N + 1))
-    rc = float(pack.core)
-    for k, s in enumerate(pack.sources):
-        n, b, re = s.n, float(pack.b[k]), s.r_eff
-        amp = float(pack.amp[k])
-        rt = s.truncation_radius(pack.truncation) if pack.truncation > 0 else math.inf
-        if n < 1.0:
-            out[k] = math.inf
-            continue
-        m = 1.0 / n
-
-        def h(r):
-            with np.errstate(divide="ignore", over="ignore", invalid="ignore"):
-                x = np.asarray(r, dtype=float) / re
-                v = amp * np.exp(-b * x ** m) * b * m * x ** (m - 2.0) * (b * m * x ** m + 2.0 - m) / re ** 2
-            return np.where(np.isnan(v), math.inf, v)
-
-        R = rmax[k] * frac
-        v = h(np.maximum(R, rc))
-        if rc > 0:
-            v = np.where(R < rc, np.maximum(v, 2.0 * float(pack.cap1[k]) / rc ** 2), v)
-        v = np.where(R >= rt, 0.0, v)
-        out[k] = v * (1.0 + 1e-12)
-    return out
-
-
-def _cells(n, side):
-    """First and last pixel index of each run of ``side`` pixels along an axis of ``n``."""
-    first = np.arange((n + side - 1) // side) * side
-    return first, np.minimum(first + side, n) - 1
-
-
-def source_tables(pack, n_table):
-    """The profile tables the fast render needs for ``pack`` (compiled:
-    :func:`curling.kernels.sersic_tables.profile_tables`, the values of
-    :meth:`~curling.sources.SersicPack.radial_tables` and :func:`curvature_table`).
-
-    Parameters
-    ----------
-    pack : SersicPack
-    n_table : int
-        Nodes of the radial tables.
-
-    Returns
-    -------
-    tuple ``(rmax, table, gsup, rtrunc, hsup, jump)``
-        :meth:`curling.sources.SersicPack.radial_tables`, :func:`curvature_table` and the light
-        at the truncation radius (e-/s/arcsec^2; 0 when not truncated).
-    """
-    N = int(n_table)
-    k = len(pack)
-    rmax, rtrunc = np.empty(k), np.empty(k)
-    table, gsup, hsup = np.empty((k, N + 1)), np.empty((k, N + 1)), np.empty((k, N + 1))
-    rc = float(pack.core)
-    for j, s in enumerate(pack.sources):
-        n, b, re = float(s.n), float(pack.b[j]), float(s.r_eff)
-        rt = s.truncation_radius(pack.truncation) if pack.truncation > 0 else math.inf
-        rtrunc[j] = rt
-        rmax[j] = rt if math.isfinite(rt) else re * (1.0 + 700.0 / b) ** n
-        _kt.profile_tables(n, b, re, float(pack.amp[j]), rc, float(pack.cap0[j]),
-                           float(pack.cap1[j]), rt, rmax[j], N, table[j], gsup[j], hsup[j])
-    jump = np.where(np.isfinite(rtrunc), pack.truncation * pack.i_e, 0.0)
-    return tuple(np.ascontiguousarray(a) for a in (rmax, table, gsup, rtrunc, hsup, jump))
-
-
-def _sample_into(out, pix, tx, ty, ax, ay, dls, pack, s, ps, split):
-    """``out[:, pix]``: the pixels ``pix`` sampled s x s at the rays given (sub-pixel-major),
-    the summed light into row 0 or (``split``: ``pack`` is then the list of the single-source
-    packs) source k into row k."""
-    from ..simulate import render_pixels
-    if not split:
-        out[0, pix] = render_pixels(tx, ty, ax, ay, dls, pack, s, ps)
-        return
-    for k, q in enumerate(pack):
-        out[k, pix] = render_pixels(tx, ty, ax, ay, dls[k:k + 1], q, s, ps)
 
 
 class FastRender:
@@ -235,6 +131,7 @@ class FastRender:
         self.tol = np.ascontiguousarray(tol)
         self.hsup = curvature_table(lk.pack, lk._tables[0], lk._tables[1].shape[1] - 1)
         self._make_tiles(lk, c, cache, xc, yc, nnx, nny)
+        self._make_blocks(c, cache, xc, yc, i0, j0)
         self._zero_nodes = np.zeros((nny, nnx))
         #: the fine node grid (one node per pixel, two before the first pixel centre): origin
         #: (arcsec) and shape
@@ -242,9 +139,20 @@ class FastRender:
         self.last_n_fine = None
         self._zero_pix = np.zeros(nx * ny)
         self.last_n_empty_tiles = self.last_n_pass_tiles = self.last_n_tiles = None
+        #: blocks found empty wholesale in the last call (their tiles get no ray)
+        self.last_n_empty_blocks = None
         #: free-deflection evaluations at nodes (deflection and Hessian) in the last call
         self.last_n_nodes = None
         self._memo = None
+        # buffers kept across calls (allocated when first needed); entries are valid where
+        # their stamp is the lens's generation (nodes, rays) or where the call writes them
+        self._gen = 0
+        self._buf = {}
+        # the chi2 of a zero model per tile (its pixels in the order of ``tile_pixels``)
+        self._zero_chi2 = np.empty(self.ntiles)
+        tile_zero_chi2(self._tile_order, self._tile_start, lk._data, lk._inv_var, lk._used,
+                       self._zero_chi2)
+        self._zero_total = float(np.sum(self._zero_chi2))
 
     def _make_tiles(self, lk, c, cache, xc, yc, nnx, nny):
         """The tiles of ``T x T`` pixels (T divides the block side) that the render classifies:
@@ -259,6 +167,7 @@ class FastRender:
         i0, i1 = _cells(ny, T)
         self.ntx = j0.size
         nty = i0.size
+        self.nty = nty
         TI, TJ = np.meshgrid(np.arange(ny) // T, np.arange(nx) // T, indexing="ij")
         #: tile of each pixel
         self.tileid = np.ascontiguousarray((TI * self.ntx + TJ).ravel())
@@ -279,16 +188,10 @@ class FastRender:
         ref = self.tpix[t_sub]
         rad = np.hypot(cache.x - c.x[ref], cache.y - c.y[ref])
         spr = np.hypot(cache.ax0 - c.ax0[ref], cache.ay0 - c.ay0[ref])
-
-        def tmax(v, at):
-            out = np.zeros(nt)
-            np.maximum.at(out, at, v)
-            return np.ascontiguousarray(out)
-
-        self.trad = tmax(rad, t_sub)
-        self.tspread = tmax(spr, t_sub)
-        self.tmfix = tmax(self.mfix, self.tileid)
-        self.tc2 = tmax(self.c2, self.tileid)
+        self.trad = _group_max(rad, t_sub, nt)
+        self.tspread = _group_max(spr, t_sub, nt)
+        self.tmfix = _group_max(self.mfix, self.tileid, nt)
+        self.tc2 = _group_max(self.c2, self.tileid, nt)
         tt = np.full(nt, np.inf)
         np.minimum.at(tt, self.tileid, self.tol)
         self.ttol = np.ascontiguousarray(tt)
@@ -302,6 +205,31 @@ class FastRender:
         #: first and last node column and row that each tile reads
         self.node_rect = np.ascontiguousarray(
             np.stack([CJ0.ravel(), CJ1.ravel(), CI0.ravel(), CI1.ravel()], axis=1))
+
+    def _make_blocks(self, c, cache, xc, yc, i0, j0):
+        """The blocks as super-tiles of the classification: their reference pixels (the middle
+        one), the block maxima of the sub-pixel distances and fixed-deflection spreads about
+        it, of ``|mean D_j|`` and ``mean |D_j|^2``, the smallest tolerance, and the tiles of each
+        block (grouped: block b holds ``_blk_tiles[_blk_start[b]:_blk_start[b + 1]]``)."""
+        ny, nx = self.shape
+        B, nb, nsub = self.block, self.nblocks, self.s * self.s
+        RI, RJ = np.meshgrid(np.minimum(i0 + B // 2, ny - 1), np.minimum(j0 + B // 2, nx - 1),
+                             indexing="ij")
+        self.bpix = np.ascontiguousarray((RI * nx + RJ).ravel())
+        self.bx = np.ascontiguousarray(c.x[self.bpix])
+        self.by = np.ascontiguousarray(c.y[self.bpix])
+        b_sub = np.repeat(self.blkid, nsub)
+        ref = self.bpix[b_sub]
+        self.brad = _group_max(np.hypot(cache.x - c.x[ref], cache.y - c.y[ref]), b_sub, nb)
+        self.bspread = _group_max(np.hypot(cache.ax0 - c.ax0[ref], cache.ay0 - c.ay0[ref]),
+                                  b_sub, nb)
+        self.bmfix = _group_max(self.mfix, self.blkid, nb)
+        self.bc2 = _group_max(self.c2, self.blkid, nb)
+        bt = np.full(nb, np.inf)
+        np.minimum.at(bt, self.blkid, self.tol)
+        self.btol = np.ascontiguousarray(bt)
+        self._blk_tiles = np.argsort(self.tile_blk, kind="stable")
+        self._blk_start = np.searchsorted(self.tile_blk[self._blk_tiles], np.arange(nb + 1))
 
     # -- per call --------------------------------------------------------------------------
     def _block_bounds(self, rows):
@@ -323,56 +251,232 @@ class FastRender:
         m2 = np.sqrt(bx * bx + by * by)
         return m1, m2, b[:, 4:8]
 
+    def _buffer(self, name, n, dtype=float, fill=None):
+        """A buffer kept across calls (``fill``: its value when first allocated)."""
+        a = self._buf.get(name)
+        if a is None:
+            a = np.empty(n, dtype=dtype) if fill is None else np.full(n, fill, dtype=dtype)
+            self._buf[name] = a
+        return a
+
     def _lens_part(self, lk, rows, packs, free):
         """What depends on the lens alone (kept while the free dPIE rows do not change, e.g.
-        across the sources of one call): the block bounds gathered to the tiles, the blocks whose
-        interpolation error is too large, the exact rays at the tiles' reference pixels; the node
-        values are kept in the same memo (:meth:`_free_nodes`)."""
+        across the sources of one call): the block bounds (per block, and gathered to the
+        tiles), the blocks whose interpolation error is too large, the exact rays at the blocks'
+        reference pixels; a new lens starts a new generation of the node values and tile rays
+        (:meth:`_free_nodes`, :meth:`_tile_rays`)."""
         key = tuple(np.asarray(r).tobytes() for r in rows)
         if self._memo is not None and self._memo["key"] == key:
             return self._memo["part"]
+        self._gen += 1
         c = self.centres
-        nb, nt, tb = self.nblocks, self.ntiles, self.tile_blk
-        axr = c.ax0[self.tpix].copy()
-        ayr = c.ay0[self.tpix].copy()
+        nb, tb = self.nblocks, self.tile_blk
+        bax = c.ax0[self.bpix].copy()
+        bay = c.ay0[self.bpix].copy()
         bad = np.zeros(nb, dtype=bool)
-        err_f = err_s = np.zeros(nt)
+        err_f = err_s = np.zeros(nb)
         if free:
             m1, m2, d4 = self._block_bounds(rows)
-            add_deflection(packs, self.tx, self.ty, axr, ayr)
+            add_deflection(packs, self.bx, self.by, bax, bay)
             if lk.interpolate:
                 h4 = 3.0 / 128.0 * self.h ** 4
                 ex = h4 * (d4[:, 0] + 1.25 * d4[:, 1])
                 ey = h4 * (d4[:, 2] + 1.25 * d4[:, 3])
                 # + the rounding of the node values (a few ulps, times the weights' sum <= 25/16)
-                rnd = 1e-14 * float(np.abs(axr - c.ax0[self.tpix]).max()
-                                    + np.abs(ayr - c.ay0[self.tpix]).max() + 1.0)
+                rnd = 1e-14 * float(np.abs(bax - c.ax0[self.bpix]).max()
+                                    + np.abs(bay - c.ay0[self.bpix]).max() + 1.0)
                 err = np.sqrt(ex * ex + ey * ey) * (1.0 + 1e-9) + rnd
                 # the same bound on the fine grid (one node per pixel)
-                err_fb = (np.sqrt(ex * ex + ey * ey) * (self.ps / self.h) ** 4 * (1.0 + 1e-9)
-                          + rnd)
-                err_f = err_fb[tb]
+                err_f = (np.sqrt(ex * ex + ey * ey) * (self.ps / self.h) ** 4 * (1.0 + 1e-9)
+                         + rnd)
                 # blocks whose proven error is too large: the exact free deflection at their centres
                 bad = err > lk.interp_max_error
-                err_s = err[tb]
+                err_s = err
                 # their centres are exact; the fine grid's error stands for it in the discs, which
                 # then hold the fine-interpolated sub-pixel rays too
-                err = np.where(bad, err_fb, err)
+                err = np.where(bad, err_f, err)
             else:
                 bad[:] = True
                 err = np.zeros(nb)
-            m1, m2, err = (np.ascontiguousarray(v[tb]) for v in (m1, m2, err))
         else:
-            m1 = m2 = err = np.zeros(nt)
-        part = (m1, m2, err, bad, axr, ayr)
-        nn = self.nodes[0].size
-        nf = self.fine[2][0] * self.fine[2][1]
-        self._memo = {"key": key, "part": part, "err_f": err_f, "err_s": err_s,
-                      "nodes": {False: [np.zeros(nn) for _ in range(2)],
-                                True: [np.zeros(nn) for _ in range(3)]},
-                      "done": {False: np.zeros(nn, dtype=bool), True: np.zeros(nn, dtype=bool)},
-                      "fine": [np.zeros(nf), np.zeros(nf)], "fine_done": np.zeros(nf, dtype=bool)}
+            m1 = m2 = err = np.zeros(nb)
+        blk = (m1, m2, err, bax, bay)
+        tiles = tuple(np.ascontiguousarray(v[tb]) for v in (m1, m2, err, err_s, err_f)) \
+            + (bad[tb],)
+        part = (blk, tiles)
+        self._memo = {"key": key, "part": part}
         return part
+
+    def _tile_rays(self, packs, tiles, free):
+        """The exact deflection (D_ls/D_s = 1) at the reference pixels of ``tiles`` (evaluated
+        once per lens, kept in buffers)."""
+        nt = self.ntiles
+        axr = self._buffer("axr", nt)
+        ayr = self._buffer("ayr", nt)
+        stamp = self._buffer("ray_stamp", nt, np.int64, 0)
+        new = tiles[stamp[tiles] != self._gen]
+        if new.size:
+            pix = self.tpix[new]
+            fx, fy = self.centres.ax0[pix].copy(), self.centres.ay0[pix].copy()
+            if free:
+                add_deflection(packs, self.tx[new], self.ty[new], fx, fy)
+            axr[new] = fx
+            ayr[new] = fy
+            stamp[new] = self._gen
+        return axr, ayr
+
+    def _classify(self, lk, packs, free, p, dls, rmax, table, gsup, hsup, rtrunc, tol_scale):
+        """The state, bound and constant values of every tile: the blocks first (one ray each;
+        a block that no light can reach makes its tiles empty with its bound), then the tiles of
+        the other blocks (one ray each)."""
+        (bm1, bm2, berr, bax, bay), (m1, m2, err, _es, _ef, _bad) = self._lens_part(
+            lk, packs.get("dpie") if packs else (np.zeros(0),) * 8, packs, free)
+        nb, nt, nsrc = self.nblocks, self.ntiles, len(p)
+        area = self.ps * self.ps
+        bstate = np.empty(nb, dtype=np.uint8)
+        bbound = np.empty(nb)
+        bval = np.empty((nsrc, nb))
+        btol = self.btol * tol_scale if tol_scale != 1.0 else self.btol
+        classify_blocks(self.bx, self.by, bax, bay, self.brad, self.bspread, self.bmfix,
+                        self.bc2, btol, bm1, bm2, berr, self.h, self.q2, self.q4, dls, p.x0, p.y0,
+                        p.cos_p, p.sin_p, p.inv_q, float(p.core), rmax, table, gsup, hsup, rtrunc,
+                        area, bstate, bbound, bval)
+        lit = np.flatnonzero(bstate != EMPTY)
+        self.last_n_empty_blocks = int(nb - lit.size)
+        start = self._blk_start[lit]
+        count = self._blk_start[lit + 1] - start
+        first = np.repeat(start - np.concatenate(([0], np.cumsum(count)[:-1])), count)
+        sel = self._blk_tiles[first + np.arange(int(count.sum()))]
+        state = np.zeros(nt, dtype=np.uint8)
+        tbound = np.ascontiguousarray(bbound[self.tile_blk])
+        tval = np.zeros((nsrc, nt))
+        if sel.size:
+            axr, ayr = self._tile_rays(packs, sel, free)
+            ttol = self.ttol[sel] * tol_scale if tol_scale != 1.0 else self.ttol[sel]
+            st = np.empty(sel.size, dtype=np.uint8)
+            tb = np.empty(sel.size)
+            tv = np.empty((nsrc, sel.size))
+            classify_blocks(self.tx[sel], self.ty[sel], axr[sel], ayr[sel], self.trad[sel],
+                            self.tspread[sel], self.tmfix[sel], self.tc2[sel], ttol, m1[sel],
+                            m2[sel], err[sel], self.h, self.q2, self.q4, dls, p.x0, p.y0, p.cos_p,
+                            p.sin_p, p.inv_q, float(p.core), rmax, table, gsup, hsup, rtrunc,
+                            area, st, tb, tv)
+            state[sel] = st
+            tbound[sel] = tb
+            tval[:, sel] = tv
+        return state, tbound, tval
+    def _render(self, lk, packs, dls, source, pack, tables, tol_scale, split, sparse):
+        """The render of :meth:`image` into ``out`` (``sparse``: buffers kept across calls,
+        valid at the pixels of the non-empty tiles only); returns ``(out, bound, ne)`` with
+        ``ne`` the non-empty tiles (ascending)."""
+        rows = packs.get("dpie") if packs else None
+        if rows is None:
+            rows = (np.zeros(0),) * 8
+        c = self.centres
+        ny, nx = self.shape
+        npix = nx * ny
+        p = lk.pack
+        rmax, table, gsup, rtrunc = lk._tables
+        hsup, jump = self.hsup, lk._jump
+        if source is not None:
+            k = int(source)
+            sl = slice(k, k + 1)
+            dls = np.ascontiguousarray(dls[sl])
+            if pack is None:
+                p = lk._subpacks[k]
+                rmax, table, gsup, rtrunc = rmax[sl], table[sl], gsup[sl], rtrunc[sl]
+                hsup, jump = hsup[sl], jump[sl]
+        if pack is not None:
+            p = pack
+            rmax, table, gsup, rtrunc, hsup, jump = tables
+        ngroup = len(split) if split else 1
+        if ngroup != 1 and ngroup != len(p):
+            raise ValueError(f"fast render: split has {ngroup} packs for {len(p)} sources")
+        tol = self.tol * tol_scale if tol_scale != 1.0 else self.tol
+        free = rows[0].size > 0
+        nt = self.ntiles
+        state, tbound, tval = self._classify(lk, packs, free, p, dls, rmax, table, gsup, hsup,
+                                             rtrunc, tol_scale)
+        _blk, (m1, m2, err, err_s, err_f, tbad) = self._memo["part"]
+        ne = np.flatnonzero(state != EMPTY)
+        st = state[ne]
+        tlist = ne[(st == PASSED) | (st == PER_PIXEL)]
+        nconst = int(np.count_nonzero(st == CONSTANT))
+        self.last_n_const_tiles = nconst
+        self.last_n_empty_tiles = int(nt - ne.size)
+        self.last_n_pass_tiles = int(np.count_nonzero(st == PASSED))
+        self.last_interp_error = float(err[tlist].max()) if tlist.size else 0.0
+        self.last_n_nodes = 0
+        pix_ne = self.tile_pixels(ne)
+        if sparse:
+            out = self._buffer("out", (1, npix), float, 0.0)
+            bound = self._buffer("bound", npix, float, 0.0)
+            bound[pix_ne] = tbound[self.tileid[pix_ne]]
+        else:
+            out = np.zeros((ngroup, npix))
+            bound = np.ascontiguousarray(tbound[self.tileid])
+        busy = self._buffer("busy", npix, np.uint8, 0)
+        gx = gy = hxx = hxy = hyy = self._zero_nodes
+        axc = ayc = self._zero_pix
+        texact = np.zeros(nt, dtype=np.uint8)
+        if tlist.size and free:
+            ilist = tlist[~tbad[tlist]]
+            if ilist.size:
+                gx, gy = self._free_nodes(packs, ilist, hessian=False)
+            plist = tlist[state[tlist] == PER_PIXEL]
+            if plist.size:
+                hxx, hxy, hyy = self._free_nodes(packs, plist, hessian=True)
+            xlist = tlist[tbad[tlist]]
+            axc = self._buffer("axc", npix)
+            ayc = self._buffer("ayc", npix)
+            if xlist.size:
+                pix = self.tile_pixels(xlist)
+                fx, fy = c.ax0[pix].copy(), c.ay0[pix].copy()
+                add_deflection(packs, c.x[pix], c.y[pix], fx, fy)
+                axc[pix] = fx
+                ayc[pix] = fy
+                texact[xlist] = 1
+        elif tlist.size:
+            # no free deflection: the centres are the fixed part, exactly (only read)
+            axc, ayc = c.ax0, c.ay0
+            texact[:] = 1
+        cc = lk._cache
+        if ne.size:
+            ne_start = np.searchsorted(ne // self.ntx, np.arange(self.nty + 1))
+            render_blocks(state, tbound, texact, nx, ny, self.tile, self.ntx, self.xc0,
+                          self.yc0, self.ps, c.ax0, c.ay0, axc, ayc, gx, gy, self.gx0, self.gy0,
+                          self.h, hxx, hxy, hyy, self.spread, self.mfix, self.sxx, self.sxy,
+                          self.syy, self.c2, self.dmax, self.q2, self.q4, m2, err, err_s, cc.x,
+                          cc.y, cc.ax0, cc.ay0, self.s * self.s, dls, *p.kernel_args(),
+                          float(p.core), rmax, table, gsup, hsup, rtrunc, jump, tol,
+                          self.ps * self.ps, out, busy, bound, bool(split), tval, ne, ne_start)
+        live = self.tile_pixels(tlist)
+        bz = busy[live]
+        idx = np.sort(live[bz == 1])
+        n_fine = 0
+        if idx.size and free and lk.interpolate:
+            # the free deflection interpolated from the fine grid (one node per pixel) where its
+            # bound holds: the interpolated-sampling bound is linear in E (plus the jumps)
+            t = self.tileid[idx]
+            e = err_s[t]
+            ok = e > 0
+            jmp = self.ps * self.ps * float(np.sum(jump)) * (1.0 + 1e-9)
+            bf = np.where(ok, bound[idx] * (err_f[t] / np.where(ok, e, 1.0)) + jmp, np.inf)
+            ok &= bf <= tol[idx]
+            fine = idx[ok]
+            if fine.size:
+                self._fine_sample(packs, fine, cc, out, dls, split or p, bool(split))
+                bound[fine] = bf[ok]
+                n_fine = int(fine.size)
+                idx = idx[~ok]
+        if idx.size:
+            bound[idx] = 0.0
+            self.exact_pixels(packs, idx, dls, split or p, bool(split), out)
+        self.last_n_fine = n_fine
+        self.last_n_tiles = int(tlist.size)
+        self.last_n_exact = int(idx.size)
+        self.last_n_busy = int(np.count_nonzero(bz))
+        return out, bound, ne, pix_ne, tbound
 
     def image(self, lk, packs, dls, source=None, pack=None, tables=None, tol_scale=1.0,
               split=None):
@@ -404,115 +508,42 @@ class FastRender:
         image : 1-D array (npix,), or 2-D (nsrc, npix) with ``split``; e-/s per pixel
         bound : 1-D array (npix,), e-/s per pixel
         """
-        rows = packs.get("dpie") if packs else None
-        if rows is None:
-            rows = (np.zeros(0),) * 8
-        c = self.centres
-        ny, nx = self.shape
-        npix = nx * ny
-        p = lk.pack
-        rmax, table, gsup, rtrunc = lk._tables
-        hsup, jump = self.hsup, lk._jump
-        if source is not None:
-            k = int(source)
-            sl = slice(k, k + 1)
-            dls = np.ascontiguousarray(dls[sl])
-            if pack is None:
-                p = lk._subpacks[k]
-                rmax, table, gsup, rtrunc = rmax[sl], table[sl], gsup[sl], rtrunc[sl]
-                hsup, jump = hsup[sl], jump[sl]
-        if pack is not None:
-            p = pack
-            rmax, table, gsup, rtrunc, hsup, jump = tables
-        ngroup = len(split) if split else 1
-        if ngroup != 1 and ngroup != len(p):
-            raise ValueError(f"fast render: split has {ngroup} packs for {len(p)} sources")
-        tol, ttol = self.tol, self.ttol
-        if tol_scale != 1.0:
-            tol, ttol = tol * tol_scale, ttol * tol_scale
-        free = rows[0].size > 0
-        nt = self.ntiles
-        m1, m2, err, bad, axr, ayr = self._lens_part(lk, rows, packs, free)
-        tbad = bad[self.tile_blk]
-        state = np.empty(nt, dtype=np.uint8)
-        tbound = np.empty(nt)
-        tval = np.empty((len(p), nt))
-        classify_blocks(self.tx, self.ty, axr, ayr, self.trad, self.tspread, self.tmfix, self.tc2,
-                        ttol, m1, m2, err, self.h, self.q2, self.q4, dls, p.x0, p.y0, p.cos_p,
-                        p.sin_p, p.inv_q, float(p.core), rmax, table, gsup, hsup, rtrunc,
-                        self.ps * self.ps, state, tbound, tval)
-        # the tiles whose pixels are computed (neither empty nor constant)
-        live = (state == PASSED) | (state == PER_PIXEL)
-        tlist = np.flatnonzero(live)
-        nconst = int(np.count_nonzero(state == CONSTANT))
-        self.last_n_const_tiles = nconst
-        self.last_n_empty_tiles = int(nt - tlist.size - nconst)
-        self.last_n_pass_tiles = int((state == PASSED).sum())
-        self.last_interp_error = float(err[live].max()) if tlist.size else 0.0
-        self.last_n_nodes = 0
-        out = np.zeros((ngroup, npix))
-        bound = np.ascontiguousarray(tbound[self.tileid])
-        busy = np.zeros(npix, dtype=np.uint8)
-        gx = gy = hxx = hxy = hyy = self._zero_nodes
-        axc = ayc = self._zero_pix
-        texact = np.zeros(nt, dtype=np.uint8)
-        if tlist.size and free:
-            ilist = tlist[~tbad[tlist]]
-            if ilist.size:
-                gx, gy = self._free_nodes(packs, ilist, hessian=False)
-            plist = tlist[state[tlist] == PER_PIXEL]
-            if plist.size:
-                hxx, hxy, hyy = self._free_nodes(packs, plist, hessian=True)
-            xlist = tlist[tbad[tlist]]
-            axc = np.empty(npix)
-            ayc = np.empty(npix)
-            if xlist.size:
-                pix = self.tile_pixels(xlist)
-                fx, fy = c.ax0[pix].copy(), c.ay0[pix].copy()
-                add_deflection(packs, c.x[pix], c.y[pix], fx, fy)
-                axc[pix] = fx
-                ayc[pix] = fy
-                texact[xlist] = 1
-        elif tlist.size:
-            # no free deflection: the centres are the fixed part, exactly
-            axc, ayc = c.ax0.copy(), c.ay0.copy()
-            texact[:] = 1
-        cc = lk._cache
-        if tlist.size or nconst:
-            render_blocks(state, tbound, texact, nx, ny, self.tile, self.ntx, self.xc0,
-                          self.yc0, self.ps, c.ax0, c.ay0, axc, ayc, gx, gy, self.gx0, self.gy0,
-                          self.h, hxx, hxy, hyy, self.spread, self.mfix, self.sxx, self.sxy,
-                          self.syy, self.c2, self.dmax, self.q2, self.q4, m2, err,
-                          np.ascontiguousarray(self._memo["err_s"]), cc.x, cc.y,
-                          cc.ax0, cc.ay0, self.s * self.s, dls, *p.kernel_args(), float(p.core),
-                          rmax, table, gsup, hsup, rtrunc, jump, tol, self.ps * self.ps, out,
-                          busy, bound, bool(split), tval)
-        idx = np.flatnonzero(busy == 1)
-        n_fine = 0
-        if idx.size and free and lk.interpolate:
-            # the free deflection interpolated from the fine grid (one node per pixel) where its
-            # bound holds: the interpolated-sampling bound is linear in E (plus the jumps)
-            t = self.tileid[idx]
-            e = self._memo["err_s"][t]
-            ok = e > 0
-            jmp = self.ps * self.ps * float(np.sum(jump)) * (1.0 + 1e-9)
-            bf = np.where(ok, bound[idx] * (self._memo["err_f"][t] / np.where(ok, e, 1.0)) + jmp,
-                          np.inf)
-            ok &= bf <= tol[idx]
-            fine = idx[ok]
-            if fine.size:
-                self._fine_sample(packs, fine, cc, out, dls, split or p, bool(split))
-                bound[fine] = bf[ok]
-                n_fine = int(fine.size)
-                idx = idx[~ok]
-        if idx.size:
-            bound[idx] = 0.0
-            self.exact_pixels(packs, idx, dls, split or p, bool(split), out)
-        self.last_n_fine = n_fine
-        self.last_n_tiles = int(tlist.size)
-        self.last_n_exact = int(idx.size)
-        self.last_n_busy = int(np.count_nonzero(busy))
+        out, bound, _ne, _pix, _tb = self._render(lk, packs, dls, source, pack, tables,
+                                                  tol_scale, split, sparse=False)
         return (out if split else out[0]), bound
+
+    def chi2(self, lk, packs, dls):
+        """The pixel chi2 of the fast render of all the sources (no PSF), computed over the
+        pixels of the non-empty tiles only: the cached chi2 of a zero model plus the change on
+        those tiles (the other pixels are exactly 0). The image is not materialised; the bound
+        per pixel is, on request (:meth:`bound_image` of the returned record).
+
+        Parameters
+        ----------
+        lk : Pixelated
+        packs : mapping
+            The free lens components (``state.packs``).
+        dls : 1-D array (nsrc,)
+
+        Returns
+        -------
+        chi2 : float
+        record : tuple
+            What :meth:`bound_image` needs for the bound of this call (copies, the size of the
+            non-empty pixels).
+        """
+        out, bound, ne, pix, tbound = self._render(lk, packs, dls, None, None, None, 1.0, None,
+                                                   sparse=True)
+        c2 = self._zero_total + tiles_chi2(ne, self._tile_order, self._tile_start, out[0],
+                                           lk._data, lk._inv_var, lk._used, self._zero_chi2)
+        return c2, (tbound, pix, bound[pix])
+
+    def bound_image(self, record):
+        """The bound per pixel (flat, e-/s per pixel) of a :meth:`chi2` call from its record."""
+        tbound, pix, vals = record
+        b = tbound[self.tileid]
+        b[pix] = vals
+        return b
 
     def exact_pixels(self, packs, pix, dls, pack, split, out):
         """``out[:, pix]``: the pixels ``pix`` sampled s x s with the exact deflection (the full
@@ -545,19 +576,21 @@ class FastRender:
         node grid (its nodes evaluated once per lens, where first needed)."""
         gxf0, gyf0, (nyf, nxf) = self.fine
         ny, nx = self.shape
-        need = np.zeros(nyf * nxf, dtype=bool)
-        mark_fine(np.ascontiguousarray(pix, dtype=np.int64), nx, nxf, need)
-        gx, gy = self._memo["fine"]
-        have = self._memo["fine_done"]
-        at = np.flatnonzero(need & ~have)
-        if at.size:
+        nf = nyf * nxf
+        gx = self._buffer("fine_x", nf, float, 0.0)
+        gy = self._buffer("fine_y", nf, float, 0.0)
+        stamp = self._buffer("fine_stamp", nf, np.int64, 0)
+        at = self._buffer("fine_list", nf, np.int64)
+        n = collect_fine(np.ascontiguousarray(pix, dtype=np.int64), nx, nxf, stamp, self._gen,
+                         at)
+        if n:
+            at = at[:n]
             r, q = np.divmod(at, nxf)
-            vx, vy = np.zeros(at.size), np.zeros(at.size)
+            vx, vy = np.zeros(n), np.zeros(n)
             add_deflection(packs, gxf0 + q * self.ps, gyf0 + r * self.ps, vx, vy)
             gx[at] = vx
             gy[at] = vy
-            have[at] = True
-            self.last_n_nodes += int(at.size)
+            self.last_n_nodes += int(n)
         nsub = self.s * self.s
         sub = (pix[:, None] * nsub + self.offsets[None, :]).ravel()
         tx, ty = cc.x[sub], cc.y[sub]
@@ -576,21 +609,32 @@ class FastRender:
 
     def _free_nodes(self, packs, blist, hessian):
         """The free deflection (or Hessian) at the nodes that the tiles ``blist`` read (2-D
-        arrays of the node grid; 0 at the other nodes)."""
+        arrays of the node grid, kept across calls; only the nodes of this lens that the tiles
+        read are valid)."""
         NX, NY, shape = self.nodes
-        mask = np.zeros(NX.size, dtype=np.uint8)
-        mark_nodes(np.ascontiguousarray(blist, dtype=np.int64), self.node_rect, shape[1], mask)
-        outs, have = self._memo["nodes"][hessian], self._memo["done"][hessian]
-        at = np.flatnonzero(mask.view(bool) & ~have)
-        self.last_n_nodes += int(at.size)
-        if at.size:
+        nn = NX.size
+        tag = "hess" if hessian else "defl"
+        outs = [self._buffer(f"{tag}{i}", nn, float, 0.0) for i in range(3 if hessian else 2)]
+        stamp = self._buffer(f"{tag}_stamp", nn, np.int64, 0)
+        lst = self._buffer("node_list", nn, np.int64)
+        n = collect_nodes(np.ascontiguousarray(blist, dtype=np.int64), self.node_rect, shape[1],
+                          stamp, self._gen, lst)
+        self.last_n_nodes += int(n)
+        if n:
+            at = lst[:n]
             x, y = NX[at], NY[at]
-            vals = [np.zeros(at.size) for _ in outs]
+            vals = [np.zeros(n) for _ in outs]
             if hessian:
                 add_hessian(packs, x, y, *vals)
             else:
                 add_deflection(packs, x, y, *vals)
             for o, v in zip(outs, vals):
                 o[at] = v
-            have[at] = True
         return tuple(o.reshape(shape) for o in outs)
+
+
+def _group_max(v, at, n):
+    """``out[g] = max(0, max of v[at == g])`` for g < n."""
+    out = np.zeros(n)
+    np.maximum.at(out, at, v)
+    return np.ascontiguousarray(out)

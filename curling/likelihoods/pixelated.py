@@ -186,8 +186,7 @@ class Pixelated(Likelihood):
         self._tables = self.pack.radial_tables(int(n_table))
         self._jump = np.ascontiguousarray(
             np.where(np.isfinite(self._tables[3]), self.pack.truncation * self.pack.i_e, 0.0))
-        #: per-pixel bound (e-/s per pixel) of the last fast :meth:`model_image` against the full
-        #: s x s sampling (None after a full one)
+        self._lazy_bound = None
         self.last_bound = None
         #: proven interpolation error of the free deflection in the last fast call (arcsec,
         #: largest over the blocks; 0 when exact)
@@ -199,6 +198,22 @@ class Pixelated(Likelihood):
         self._light = _free_sources(self, sources, free_sources, source_priors)
         #: the free source parameters (a tuple of names; False: the sources are fixed)
         self.free_sources = False if self._light is None else self._light.names
+
+    @property
+    def last_bound(self):
+        """Per-pixel bound (e-/s per pixel, the image's shape) of the last fast render against
+        the full s x s sampling (None after a full one); after a fast :meth:`chi2` it is built
+        when first read."""
+        if self._lazy_bound is not None:
+            fast, record = self._lazy_bound
+            self._last_bound = fast.bound_image(record).reshape(self.image.shape)
+            self._lazy_bound = None
+        return self._last_bound
+
+    @last_bound.setter
+    def last_bound(self, value):
+        self._lazy_bound = None
+        self._last_bound = value
 
     @property
     def adaptive(self):
@@ -293,6 +308,16 @@ class Pixelated(Likelihood):
         """The pixel chi2 at ``state``."""
         if self._light is not None:
             return _sl.free_chi2(self, state)
+        packs = state.packs
+        if self._fast is not None and self.image.psf is None and all(k == "dpie" for k in packs):
+            # the fast render's chi2 over the lit tiles only (the other pixels are 0)
+            c2, record = self._fast.chi2(self, packs, np.asarray(state.dls_ds, dtype=float))
+            self.last_bound = None
+            self._lazy_bound = (self._fast, record)
+            self.last_interp_error = self._fast.last_interp_error
+            self.last_n_busy = self._fast.last_n_busy
+            self.last_n_exact = self._fast.last_n_exact
+            return c2
         m = np.ascontiguousarray(self.model_image(state).ravel())
         return pixel_chi2(m, self._data, self._inv_var, self._used)
 
