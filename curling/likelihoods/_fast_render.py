@@ -131,7 +131,7 @@ class FastRender:
         self.tol = np.ascontiguousarray(tol)
         self.hsup = curvature_table(lk.pack, lk._tables[0], lk._tables[1].shape[1] - 1)
         self._make_tiles(lk, c, cache, xc, yc, nnx, nny)
-        self._make_blocks(c, cache, xc, yc, i0, j0)
+        self._make_supers(c, cache, xc, yc)
         self._zero_nodes = np.zeros((nny, nnx))
         #: the fine node grid (one node per pixel, two before the first pixel centre): origin
         #: (arcsec) and shape
@@ -139,8 +139,8 @@ class FastRender:
         self.last_n_fine = None
         self._zero_pix = np.zeros(nx * ny)
         self.last_n_empty_tiles = self.last_n_pass_tiles = self.last_n_tiles = None
-        #: blocks found empty wholesale in the last call (their tiles get no ray)
-        self.last_n_empty_blocks = None
+        #: super-tiles found empty wholesale in the last call (their tiles get no ray)
+        self.last_n_empty_supers = None
         #: free-deflection evaluations at nodes (deflection and Hessian) in the last call
         self.last_n_nodes = None
         self._memo = None
@@ -206,30 +206,46 @@ class FastRender:
         self.node_rect = np.ascontiguousarray(
             np.stack([CJ0.ravel(), CJ1.ravel(), CI0.ravel(), CI1.ravel()], axis=1))
 
-    def _make_blocks(self, c, cache, xc, yc, i0, j0):
-        """The blocks as super-tiles of the classification: their reference pixels (the middle
-        one), the block maxima of the sub-pixel distances and fixed-deflection spreads about
-        it, of ``|mean D_j|`` and ``mean |D_j|^2``, the smallest tolerance, and the tiles of each
-        block (grouped: block b holds ``_blk_tiles[_blk_start[b]:_blk_start[b + 1]]``)."""
+    def _make_supers(self, c, cache, xc, yc):
+        """The super-tiles of ``S x S`` pixels (S = gcd(block, 4 tile): inside the blocks, a
+        multiple of the tile) classified first: their reference pixels (the middle one), the
+        maxima of the sub-pixel distances and fixed-deflection spreads about it, of
+        ``|mean D_j|`` and ``mean |D_j|^2``, the smallest tolerance, their block, and their
+        tiles (grouped: super-tile u holds ``_sup_tiles[_sup_start[u]:_sup_start[u + 1]]``)."""
         ny, nx = self.shape
-        B, nb, nsub = self.block, self.nblocks, self.s * self.s
-        RI, RJ = np.meshgrid(np.minimum(i0 + B // 2, ny - 1), np.minimum(j0 + B // 2, nx - 1),
+        B, nsub = self.block, self.s * self.s
+        S = math.gcd(B, 4 * self.tile)
+        self.super = S
+        j0, _ = _cells(nx, S)
+        i0, _ = _cells(ny, S)
+        nsx = j0.size
+        ns = nsx * i0.size
+        self.nsupers = ns
+        UI, UJ = np.meshgrid(np.arange(ny) // S, np.arange(nx) // S, indexing="ij")
+        supid = np.ascontiguousarray((UI * nsx + UJ).ravel())
+        RI, RJ = np.meshgrid(np.minimum(i0 + S // 2, ny - 1), np.minimum(j0 + S // 2, nx - 1),
                              indexing="ij")
-        self.bpix = np.ascontiguousarray((RI * nx + RJ).ravel())
-        self.bx = np.ascontiguousarray(c.x[self.bpix])
-        self.by = np.ascontiguousarray(c.y[self.bpix])
-        b_sub = np.repeat(self.blkid, nsub)
-        ref = self.bpix[b_sub]
-        self.brad = _group_max(np.hypot(cache.x - c.x[ref], cache.y - c.y[ref]), b_sub, nb)
-        self.bspread = _group_max(np.hypot(cache.ax0 - c.ax0[ref], cache.ay0 - c.ay0[ref]),
-                                  b_sub, nb)
-        self.bmfix = _group_max(self.mfix, self.blkid, nb)
-        self.bc2 = _group_max(self.c2, self.blkid, nb)
-        bt = np.full(nb, np.inf)
-        np.minimum.at(bt, self.blkid, self.tol)
-        self.btol = np.ascontiguousarray(bt)
-        self._blk_tiles = np.argsort(self.tile_blk, kind="stable")
-        self._blk_start = np.searchsorted(self.tile_blk[self._blk_tiles], np.arange(nb + 1))
+        self.spix = np.ascontiguousarray((RI * nx + RJ).ravel())
+        self.sx = np.ascontiguousarray(c.x[self.spix])
+        self.sy = np.ascontiguousarray(c.y[self.spix])
+        BI, BJ = np.meshgrid(i0 // B, j0 // B, indexing="ij")
+        #: block of each super-tile
+        self.sup_blk = np.ascontiguousarray((BI * self.nbx + BJ).ravel())
+        s_sub = np.repeat(supid, nsub)
+        ref = self.spix[s_sub]
+        self.srad = _group_max(np.hypot(cache.x - c.x[ref], cache.y - c.y[ref]), s_sub, ns)
+        self.sspread = _group_max(np.hypot(cache.ax0 - c.ax0[ref], cache.ay0 - c.ay0[ref]),
+                                  s_sub, ns)
+        self.smfix = _group_max(self.mfix, supid, ns)
+        self.sc2 = _group_max(self.c2, supid, ns)
+        st = np.full(ns, np.inf)
+        np.minimum.at(st, supid, self.tol)
+        self.stol = np.ascontiguousarray(st)
+        # the super-tile of each tile (its first pixel's)
+        tile_sup = supid[self._tile_order[self._tile_start[:-1]]]
+        self.tile_sup = np.ascontiguousarray(tile_sup)
+        self._sup_tiles = np.argsort(tile_sup, kind="stable")
+        self._sup_start = np.searchsorted(tile_sup[self._sup_tiles], np.arange(ns + 1))
 
     # -- per call --------------------------------------------------------------------------
     def _block_bounds(self, rows):
@@ -262,29 +278,29 @@ class FastRender:
     def _lens_part(self, lk, rows, packs, free):
         """What depends on the lens alone (kept while the free dPIE rows do not change, e.g.
         across the sources of one call): the block bounds (per block, and gathered to the
-        tiles), the blocks whose interpolation error is too large, the exact rays at the blocks'
-        reference pixels; a new lens starts a new generation of the node values and tile rays
-        (:meth:`_free_nodes`, :meth:`_tile_rays`)."""
+        tiles and the super-tiles), the blocks whose interpolation error is too large, the exact
+        rays at the super-tiles' reference pixels; a new lens starts a new generation of the
+        node values and tile rays (:meth:`_free_nodes`, :meth:`_tile_rays`)."""
         key = tuple(np.asarray(r).tobytes() for r in rows)
         if self._memo is not None and self._memo["key"] == key:
             return self._memo["part"]
         self._gen += 1
         c = self.centres
         nb, tb = self.nblocks, self.tile_blk
-        bax = c.ax0[self.bpix].copy()
-        bay = c.ay0[self.bpix].copy()
+        sax = c.ax0[self.spix].copy()
+        say = c.ay0[self.spix].copy()
         bad = np.zeros(nb, dtype=bool)
         err_f = err_s = np.zeros(nb)
         if free:
             m1, m2, d4 = self._block_bounds(rows)
-            add_deflection(packs, self.bx, self.by, bax, bay)
+            add_deflection(packs, self.sx, self.sy, sax, say)
             if lk.interpolate:
                 h4 = 3.0 / 128.0 * self.h ** 4
                 ex = h4 * (d4[:, 0] + 1.25 * d4[:, 1])
                 ey = h4 * (d4[:, 2] + 1.25 * d4[:, 3])
                 # + the rounding of the node values (a few ulps, times the weights' sum <= 25/16)
-                rnd = 1e-14 * float(np.abs(bax - c.ax0[self.bpix]).max()
-                                    + np.abs(bay - c.ay0[self.bpix]).max() + 1.0)
+                rnd = 1e-14 * float(np.abs(sax - c.ax0[self.spix]).max()
+                                    + np.abs(say - c.ay0[self.spix]).max() + 1.0)
                 err = np.sqrt(ex * ex + ey * ey) * (1.0 + 1e-9) + rnd
                 # the same bound on the fine grid (one node per pixel)
                 err_f = (np.sqrt(ex * ex + ey * ey) * (self.ps / self.h) ** 4 * (1.0 + 1e-9)
@@ -300,7 +316,8 @@ class FastRender:
                 err = np.zeros(nb)
         else:
             m1 = m2 = err = np.zeros(nb)
-        blk = (m1, m2, err, bax, bay)
+        su = self.sup_blk
+        blk = tuple(np.ascontiguousarray(v[su]) for v in (m1, m2, err)) + (sax, say)
         tiles = tuple(np.ascontiguousarray(v[tb]) for v in (m1, m2, err, err_s, err_f)) \
             + (bad[tb],)
         part = (blk, tiles)
@@ -326,29 +343,29 @@ class FastRender:
         return axr, ayr
 
     def _classify(self, lk, packs, free, p, dls, rmax, table, gsup, hsup, rtrunc, tol_scale):
-        """The state, bound and constant values of every tile: the blocks first (one ray each;
-        a block that no light can reach makes its tiles empty with its bound), then the tiles of
-        the other blocks (one ray each)."""
-        (bm1, bm2, berr, bax, bay), (m1, m2, err, _es, _ef, _bad) = self._lens_part(
+        """The state, bound and constant values of every tile: the super-tiles first (one ray
+        each; a super-tile that no light can reach makes its tiles empty with its bound), then
+        the tiles of the other super-tiles (one ray each)."""
+        (sm1, sm2, serr, sax, say), (m1, m2, err, _es, _ef, _bad) = self._lens_part(
             lk, packs.get("dpie") if packs else (np.zeros(0),) * 8, packs, free)
-        nb, nt, nsrc = self.nblocks, self.ntiles, len(p)
+        ns, nt, nsrc = self.nsupers, self.ntiles, len(p)
         area = self.ps * self.ps
-        bstate = np.empty(nb, dtype=np.uint8)
-        bbound = np.empty(nb)
-        bval = np.empty((nsrc, nb))
-        btol = self.btol * tol_scale if tol_scale != 1.0 else self.btol
-        classify_blocks(self.bx, self.by, bax, bay, self.brad, self.bspread, self.bmfix,
-                        self.bc2, btol, bm1, bm2, berr, self.h, self.q2, self.q4, dls, p.x0, p.y0,
+        sstate = np.empty(ns, dtype=np.uint8)
+        sbound = np.empty(ns)
+        sval = np.empty((nsrc, ns))
+        stol = self.stol * tol_scale if tol_scale != 1.0 else self.stol
+        classify_blocks(self.sx, self.sy, sax, say, self.srad, self.sspread, self.smfix,
+                        self.sc2, stol, sm1, sm2, serr, self.h, self.q2, self.q4, dls, p.x0, p.y0,
                         p.cos_p, p.sin_p, p.inv_q, float(p.core), rmax, table, gsup, hsup, rtrunc,
-                        area, bstate, bbound, bval)
-        lit = np.flatnonzero(bstate != EMPTY)
-        self.last_n_empty_blocks = int(nb - lit.size)
-        start = self._blk_start[lit]
-        count = self._blk_start[lit + 1] - start
+                        area, sstate, sbound, sval)
+        lit = np.flatnonzero(sstate != EMPTY)
+        self.last_n_empty_supers = int(ns - lit.size)
+        start = self._sup_start[lit]
+        count = self._sup_start[lit + 1] - start
         first = np.repeat(start - np.concatenate(([0], np.cumsum(count)[:-1])), count)
-        sel = self._blk_tiles[first + np.arange(int(count.sum()))]
+        sel = self._sup_tiles[first + np.arange(int(count.sum()))]
         state = np.zeros(nt, dtype=np.uint8)
-        tbound = np.ascontiguousarray(bbound[self.tile_blk])
+        tbound = np.ascontiguousarray(sbound[self.tile_sup])
         tval = np.zeros((nsrc, nt))
         if sel.size:
             axr, ayr = self._tile_rays(packs, sel, free)
@@ -407,11 +424,10 @@ class FastRender:
         self.last_n_pass_tiles = int(np.count_nonzero(st == PASSED))
         self.last_interp_error = float(err[tlist].max()) if tlist.size else 0.0
         self.last_n_nodes = 0
-        pix_ne = self.tile_pixels(ne)
         if sparse:
+            # the bound of the constant and passed tiles stays per tile (``tbound``)
             out = self._buffer("out", (1, npix), float, 0.0)
             bound = self._buffer("bound", npix, float, 0.0)
-            bound[pix_ne] = tbound[self.tileid[pix_ne]]
         else:
             out = np.zeros((ngroup, npix))
             bound = np.ascontiguousarray(tbound[self.tileid])
@@ -450,9 +466,10 @@ class FastRender:
                           cc.y, cc.ax0, cc.ay0, self.s * self.s, dls, *p.kernel_args(),
                           float(p.core), rmax, table, gsup, hsup, rtrunc, jump, tol,
                           self.ps * self.ps, out, busy, bound, bool(split), tval, ne, ne_start)
-        live = self.tile_pixels(tlist)
-        bz = busy[live]
-        idx = np.sort(live[bz == 1])
+        # only the per-pixel tiles have pixels sampled s x s and bounds of their own
+        ppix = self.tile_pixels(tlist[state[tlist] == PER_PIXEL])
+        bz = busy[ppix]
+        idx = np.sort(ppix[bz == 1])
         n_fine = 0
         if idx.size and free and lk.interpolate:
             # the free deflection interpolated from the fine grid (one node per pixel) where its
@@ -476,7 +493,7 @@ class FastRender:
         self.last_n_tiles = int(tlist.size)
         self.last_n_exact = int(idx.size)
         self.last_n_busy = int(np.count_nonzero(bz))
-        return out, bound, ne, pix_ne, tbound
+        return out, bound, ne, ppix, tbound
 
     def image(self, lk, packs, dls, source=None, pack=None, tables=None, tol_scale=1.0,
               split=None):
@@ -529,8 +546,8 @@ class FastRender:
         -------
         chi2 : float
         record : tuple
-            What :meth:`bound_image` needs for the bound of this call (copies, the size of the
-            non-empty pixels).
+            What :meth:`bound_image` needs for the bound of this call (the tiles' bounds and the
+            bounds of the pixels of the per-pixel tiles).
         """
         out, bound, ne, pix, tbound = self._render(lk, packs, dls, None, None, None, 1.0, None,
                                                    sparse=True)

@@ -94,8 +94,11 @@ class Pixelated(Likelihood):
         Largest proven interpolation error (over the blocks) accepted in a call (default
         ``0.01 * pixel_scale``); above it the free deflection is evaluated exactly at the pixel
         centres for that call.
-    block : int >= 1
-        Side (pixels) of the blocks on which the free deflection's derivatives are bounded.
+    block : int >= 1, optional
+        Side (pixels) of the blocks on which the free deflection's derivatives are bounded
+        (default: 16, doubled until the image has at most 1024 blocks: the bounds cost per
+        block, while the interpolation error they bound falls as the fourth power of the pixel
+        size).
     tile : int >= 1
         Side (pixels) of the tiles that the fast render classifies (empty, passed at the pixel
         centres, or bounded pixel by pixel); the largest common divisor with ``block`` is used.
@@ -121,7 +124,7 @@ class Pixelated(Likelihood):
 
     def __init__(self, image, sources, subsample=3, core="auto", truncation=1e-8,
                  zero_point=28.0, *, method=None, tolerance=1e-3, exact=None, adaptive=None,
-                 interpolate=True, interp_step=3, interp_max_error=None, block=16, tile=4, n_table=4096,
+                 interpolate=True, interp_step=3, interp_max_error=None, block=None, tile=4, n_table=4096,
                  free_sources=False, source_priors=None):
         from ..simulate import _core_radius, _pack
         if not isinstance(image, PixelImage):
@@ -168,6 +171,10 @@ class Pixelated(Likelihood):
             raise ValueError(f"pixelated: tolerance (units of the pixel noise) must be finite and "
                              f">= 0, got {tolerance!r}")
         self.tolerance = tau
+        if block is None:
+            block = 16
+            while math.ceil(image.shape[0] / block) * math.ceil(image.shape[1] / block) > 1024:
+                block *= 2
         for nm, v in (("interp_step", interp_step), ("block", block), ("tile", tile)):
             if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < 1:
                 raise ValueError(f"pixelated: {nm} must be an integer >= 1 (pixels), got {v!r}")
