@@ -343,3 +343,43 @@ def test_source_images_add_up_and_are_bounded(cluster):
     for k in range(len(src)):
         assert np.all(np.abs(a[k] - b[k]) * ie[k] <= bound[k] * ie[k] * (1 + 1e-9) + 1e-14)
         assert np.all(bound[k] * ie[k] <= 1e-3 * img.noise * (1 + 1e-9))
+
+
+def test_fast_chi2_over_the_lit_tiles(cluster):
+    """The fast chi2 (computed over the non-empty tiles only, the zero model's chi2 cached per
+    tile) equals the chi2 of the fast image, its bound per pixel is the image's, it is within the
+    bound's reach of the full 3 x 3 chi2, and it does not depend on the number of threads."""
+    import numba
+
+    from curling.kernels.pixels import pixel_chi2
+    src = [s.sersic() for s in cluster.modelling_sources]
+    img = cluster.pixel_image
+    fast = Pixelated(img, src)
+    full = Pixelated(img, src, method="full")
+    pri = curling.paper_priors(cluster.truth)
+    mf, mu = Model(cluster.mass, [fast], pri), Model(cluster.mass, [full], pri)
+    rng = np.random.default_rng(8)
+    thetas = [mf.theta_from(cluster.truth["params"])] + list(mf.space.sample(rng, 1))
+    d, iv = fast._data, fast._inv_var
+    for th in thetas:
+        st = _state(mf, fast, th)
+        c = fast.chi2(st)
+        assert fast._fast.last_n_empty_supers > 0
+        b = fast.last_bound.ravel().copy()
+        m = fast.model_image(st).ravel()
+        assert np.array_equal(b, fast.last_bound.ravel())
+        dense = pixel_chi2(np.ascontiguousarray(m), d, iv, fast._used)
+        assert abs(c - dense) <= 1e-12 * dense
+        mfull = full.model_image(_state(mu, full, th)).ravel()
+        reach = np.sum(((2.0 * np.abs(d - mfull) + b) * b * iv)[fast._used])
+        assert abs(c - full.chi2(_state(mu, full, th))) <= reach * (1 + 1e-9) + 1e-9
+        if numba.config.NUMBA_NUM_THREADS > 1:
+            n0 = numba.get_num_threads()
+            try:
+                numba.set_num_threads(1)
+                c1 = fast.chi2(_state(mf, fast, th + 1e-9))
+                numba.set_num_threads(min(2, numba.config.NUMBA_NUM_THREADS))
+                c2 = fast.chi2(_state(mf, fast, th + 1e-9))
+            finally:
+                numba.set_num_threads(n0)
+            assert c1 == c2

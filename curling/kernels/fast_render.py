@@ -31,8 +31,8 @@ from ._jit import ijit, jit, jit_fma, pjit, pjit_fma
 from .interp import _w4
 from .sersic import NTASK, _radius_range, _scratch, _sources_chunk, _tab_index
 
-__all__ = ["classify_blocks", "render_blocks", "mark_nodes", "mark_fine", "EMPTY", "PASSED", "PER_PIXEL",
-           "CONSTANT"]
+__all__ = ["classify_blocks", "classify_tiles", "render_blocks", "mark_nodes", "mark_fine", "EMPTY",
+           "PASSED", "PER_PIXEL", "CONSTANT"]
 
 EMPTY = 0
 PASSED = 1
@@ -117,65 +117,138 @@ def classify_blocks(bx, by, axr, ayr, brad, bspread, bmfix, bc2, btol, blk_m1, b
     bval : 2-D float64 array (nsrc, nblocks), e-/s per pixel (written)
         Each source's pixel value in constant blocks (0 elsewhere).
     """
+    bmask = np.empty(bx.size, dtype=np.int64)
+    nsrc = x0.size
+    for bi in prange(bx.size):
+        vk = np.empty(nsrc)
+        hk = np.empty(nsrc)
+        _classify_one(bi, bx, by, axr, ayr, brad, bspread, bmfix, bc2, btol, blk_m1, blk_m2,
+                      blk_e, h, q2, q4, dlsds, x0, y0, cos_p, sin_p, inv_q, rcore, rmax, table,
+                      gsup, hsup, rtrunc, area, bstate, bbound, bval, bmask, vk, hk, False)
+
+
+@pjit
+def classify_tiles(bx, by, axr, ayr, brad, bspread, bmfix, bc2, btol, blk_m1, blk_m2, blk_e, h,
+                   q2, q4, dlsds, x0, y0, cos_p, sin_p, inv_q, rcore, rmax, table, gsup, hsup,
+                   rtrunc, area, bstate, bbound, bval, bmask):
+    """:func:`classify_blocks` with the sources that a passed block takes as constant.
+
+    In a passed block a source k may be taken as constant, ``bval[k]`` (the middle of its range
+    over the disc ``rho0``, as in a constant block, with half the range ``area (up_k - low_k)/2``
+    as its share of the bound) instead of being evaluated at the pixel centres (share ``v_k``):
+    every source whose half range is at most ``v_k`` is, then the others in source order while
+    the bound stays within ``btol``. ``bmask[b]`` has bit k set where source k is evaluated
+    (all bits for the other states); ``bbound`` is the bound of the choice made.
+
+    Parameters
+    ----------
+    bx ... bval
+        As :func:`classify_blocks`.
+    bmask : 1-D int64 array (nblocks,) (written)
+    """
+    nsrc = x0.size
+    for bi in prange(bx.size):
+        vk = np.empty(nsrc)
+        hk = np.empty(nsrc)
+        _classify_one(bi, bx, by, axr, ayr, brad, bspread, bmfix, bc2, btol, blk_m1, blk_m2,
+                      blk_e, h, q2, q4, dlsds, x0, y0, cos_p, sin_p, inv_q, rcore, rmax, table,
+                      gsup, hsup, rtrunc, area, bstate, bbound, bval, bmask, vk, hk, True)
+
+
+@jit
+def _classify_one(bi, bx, by, axr, ayr, brad, bspread, bmfix, bc2, btol, blk_m1, blk_m2, blk_e,
+                  h, q2, q4, dlsds, x0, y0, cos_p, sin_p, inv_q, rcore, rmax, table, gsup, hsup,
+                  rtrunc, area, bstate, bbound, bval, bmask, vk, hk, per_source):
+    """Block ``bi`` of :func:`classify_tiles` (``per_source``) or :func:`classify_blocks`
+    (``vk``, ``hk``: scratch of nsrc)."""
     nsrc = x0.size
     ntab = table.shape[1] - 1
     sq2 = math.sqrt(q2)
     sq4 = math.sqrt(q4)
-    for bi in prange(bx.size):
-        m1 = blk_m1[bi]
-        m2 = blk_m2[bi]
-        e = blk_e[bi]
-        tx = bx[bi]
-        ty = by[bi]
-        vmax = 0.0
-        vsum = 0.0
-        vhalf = 0.0
+    # sources as bits of an int64: past 62 sources every source is evaluated
+    full = np.int64(-1) if nsrc > 62 else (np.int64(1) << nsrc) - 1
+    m1 = blk_m1[bi]
+    m2 = blk_m2[bi]
+    e = blk_e[bi]
+    tx = bx[bi]
+    ty = by[bi]
+    vmax = 0.0
+    vsum = 0.0
+    vhalf = 0.0
+    for k in range(nsrc):
+        vk[k] = 0.0
+        hk[k] = 0.0
+        f = dlsds[k]
+        md = 1.0 + f * m1
+        rho0 = brad[bi] * md + f * bspread[bi]
+        rt = rtrunc[k]
+        rho = rho0 + f * e
+        rc, rlo, rhi = _radius_range(tx, ty, f, axr[bi], ayr[bi], x0[k], y0[k], cos_p[k],
+                                     sin_p[k], inv_q[k], rho)
+        rlo0 = max(0.0, rc - rho0 * inv_q[k])
+        bval[k, bi] = 0.0
+        if rlo0 < rt:
+            up0, low0, _g, _h = _bracket(rlo0, rc + rho0 * inv_q[k], rmax[k], rt, ntab,
+                                         table, gsup, hsup, k)
+            vmax += up0
+            vhalf += 0.5 * (up0 - low0)
+            hk[k] = 0.5 * (up0 - low0)
+            bval[k, bi] = area * 0.5 * (up0 + low0)
+        if rlo >= rt:
+            continue
+        up, low, gs, hs = _bracket(rlo, rhi, rmax[k], rt, ntab, table, gsup, hsup, k)
+        v = up - low
+        smooth = (rhi < rcore) or (rlo > rcore and rhi < rt)
+        if smooth and hs < math.inf:
+            g = gs * inv_q[k]
+            ld = md * sq2 + f * math.sqrt(bc2[bi]) + f * m2 * (h * 0.7071067811865476 * sq2
+                                                               + 0.5 * sq4)
+            v2 = g * f * (e + bmfix[bi] + 0.5 * m2 * q2) \
+                + 0.5 * hs * inv_q[k] * inv_q[k] * ld * ld
+            v = min(v, v2)
+        vk[k] = v
+        vsum += v
+    ve = area * vmax * (1.0 + 1e-9)
+    vb = area * vsum * (1.0 + 1e-9)
+    vc = area * vhalf * (1.0 + 1e-9)
+    bmask[bi] = full
+    if ve <= btol[bi]:
+        bstate[bi] = EMPTY
+        bbound[bi] = ve
         for k in range(nsrc):
-            f = dlsds[k]
-            md = 1.0 + f * m1
-            rho0 = brad[bi] * md + f * bspread[bi]
-            rt = rtrunc[k]
-            rho = rho0 + f * e
-            rc, rlo, rhi = _radius_range(tx, ty, f, axr[bi], ayr[bi], x0[k], y0[k], cos_p[k],
-                                         sin_p[k], inv_q[k], rho)
-            rlo0 = max(0.0, rc - rho0 * inv_q[k])
             bval[k, bi] = 0.0
-            if rlo0 < rt:
-                up0, low0, _g, _h = _bracket(rlo0, rc + rho0 * inv_q[k], rmax[k], rt, ntab,
-                                             table, gsup, hsup, k)
-                vmax += up0
-                vhalf += 0.5 * (up0 - low0)
-                bval[k, bi] = area * 0.5 * (up0 + low0)
-            if rlo >= rt:
-                continue
-            up, low, gs, hs = _bracket(rlo, rhi, rmax[k], rt, ntab, table, gsup, hsup, k)
-            v = up - low
-            smooth = (rhi < rcore) or (rlo > rcore and rhi < rt)
-            if smooth and hs < math.inf:
-                g = gs * inv_q[k]
-                ld = md * sq2 + f * math.sqrt(bc2[bi]) + f * m2 * (h * 0.7071067811865476 * sq2
-                                                                   + 0.5 * sq4)
-                v2 = g * f * (e + bmfix[bi] + 0.5 * m2 * q2) \
-                    + 0.5 * hs * inv_q[k] * inv_q[k] * ld * ld
-                v = min(v, v2)
-            vsum += v
-        ve = area * vmax * (1.0 + 1e-9)
-        vb = area * vsum * (1.0 + 1e-9)
-        vc = area * vhalf * (1.0 + 1e-9)
-        if ve <= btol[bi]:
-            bstate[bi] = EMPTY
-            bbound[bi] = ve
-            for k in range(nsrc):
+    elif vc <= btol[bi]:
+        bstate[bi] = CONSTANT
+        bbound[bi] = vc
+    elif vb <= btol[bi] and (nsrc > 62 or not per_source):
+        bstate[bi] = PASSED
+        bbound[bi] = vb
+    elif vb <= btol[bi]:
+        bstate[bi] = PASSED
+        # the sources taken as constant: those whose half range is within their share,
+        # then the others in order while the bound holds
+        mask = full
+        tot = 0.0
+        for k in range(nsrc):
+            if hk[k] <= vk[k]:
+                mask &= ~(np.int64(1) << k)
+                tot += hk[k]
+            else:
+                tot += vk[k]
+        for k in range(nsrc):
+            if (mask >> k) & 1:
+                t2 = tot - vk[k] + hk[k]
+                if area * t2 * (1.0 + 1e-9) <= btol[bi]:
+                    mask &= ~(np.int64(1) << k)
+                    tot = t2
+        bmask[bi] = mask
+        bbound[bi] = area * tot * (1.0 + 1e-9)
+        for k in range(nsrc):
+            if (mask >> k) & 1:
                 bval[k, bi] = 0.0
-        elif vc <= btol[bi]:
-            bstate[bi] = CONSTANT
-            bbound[bi] = vc
-        elif vb <= btol[bi]:
-            bstate[bi] = PASSED
-            bbound[bi] = vb
-        else:
-            bstate[bi] = PER_PIXEL
-            bbound[bi] = math.inf
+    else:
+        bstate[bi] = PER_PIXEL
+        bbound[bi] = math.inf
 
 
 @jit
@@ -226,7 +299,8 @@ def render_blocks(bstate, bbound, bexact, nx, ny, bsize, nbx, xc0, yc0, ps, cax0
                   gx, gy, gx0, gy0, h, hxx, hxy, hyy, spread, mfix, sxx, sxy, syy, c2, dmax, q2, q4,
                   blk_m2, blk_e, blk_es, sub_x, sub_y, sub_ax0, sub_ay0, nsub, dlsds, x0, y0, cos_p, sin_p,
                   inv_q, inv_re2, c, b, amp, u_trunc, u_core, cap0, cap1, rcore, rmax, table, gsup,
-                  hsup, rtrunc, jump, tol, area, out, busy, bound, split, bval, ne, ne_start):
+                  hsup, rtrunc, jump, tol, area, out, busy, bound, split, bval, ne, ne_start,
+                  bmask):
     """Render the pixels of the non-empty blocks (module docstring), row by row.
 
     Pixel p has centre theta_c and sub-pixels ``theta_j = theta_c + delta_j``; the exact
@@ -333,6 +407,9 @@ def render_blocks(bstate, bbound, bexact, nx, ny, bsize, nbx, xc0, yc0, ps, cax0
         block row r holds ``ne[ne_start[r]:ne_start[r + 1]]`` (``ne_start`` has ``ceil(ny /
         bsize) + 1`` entries). Only their pixels are visited; the arrays of the other pixels are
         neither read nor written.
+    bmask : 1-D int64 array (nblocks,)
+        From :func:`classify_tiles`: bit k set where source k is evaluated; in passed blocks
+        the other sources take their constant value ``bval[k]``.
     """
     ntask = min(ny, NTASK)
     nsrc = x0.size
@@ -367,6 +444,12 @@ def render_blocks(bstate, bbound, bexact, nx, ny, bsize, nbx, xc0, yc0, ps, cax0
         lin = np.empty(nx)
         ilo = np.empty(nx)
         ihi = np.empty(nx)
+        mk = np.empty(nx, dtype=np.int64)
+        cx = np.empty(nx)
+        cy = np.empty(nx)
+        cax = np.empty(nx)
+        cay = np.empty(nx)
+        ctmp = np.empty(nx)
         for i in range(task, ny, ntask):
             _render_row(i, bstate, bbound, bexact, nx, bsize, nbx, xc0, yc0, ps, cax0, cay0,
                         axc, ayc, gx, gy, gx0, gy0, h, inv_h, ncol, hxx, hxy, hyy, spread, mfix,
@@ -376,7 +459,7 @@ def render_blocks(bstate, bbound, bexact, nx, ny, bsize, nbx, xc0, yc0, ps, cax0
                         table, gsup, hsup, rtrunc, jump, tol, area, out, busy, bound, u, ubits,
                         ebuf, mbits, mf, pa, k1bits, k1f, pb, k2bits, k2f, accs, tx, ty, ax, ay,
                         colx, coly, colsx, colsy, jl, pl, bl, vs, bb, rlo, rhi, ld2, lin, ilo, ihi,
-                        split, bval, ne, ne_start)
+                        split, bval, ne, ne_start, bmask, mk, cx, cy, cax, cay, ctmp)
 
 
 @jit_fma
@@ -399,6 +482,44 @@ def _groups_chunk(n, tx, ty, ax, ay, dlsds, x0, y0, cos_p, sin_p, inv_q, inv_re2
 
 
 @jit_fma
+def _masked_chunk(n, mk, jl, brow, bsize, area, tx, ty, ax, ay, dlsds, x0, y0, cos_p, sin_p, inv_q,
+                  inv_re2, c, b, amp, u_trunc, u_core, cap0, cap1, u, ubits, ebuf, mbits, mf, pa,
+                  k1bits, k1f, pb, k2bits, k2f, accs, split, bval, cx, cy, cax, cay, ctmp):
+    """As :func:`_groups_chunk` for the centre samples of one row, source k evaluated only at
+    the samples whose mask ``mk`` has bit k (the others take the block's constant value
+    ``bval[k] / area``), the sources added in order."""
+    ngroup = accs.shape[0]
+    for g in range(ngroup):
+        for t in range(n):
+            accs[g, t] = 0.0
+    inv_a = 1.0 / area
+    for k in range(x0.size):
+        bit = np.int64(1) << k
+        m = 0
+        for t in range(n):
+            if mk[t] & bit:
+                cx[m] = tx[t]
+                cy[m] = ty[t]
+                cax[m] = ax[t]
+                cay[m] = ay[t]
+                m += 1
+        e = k + 1
+        if m:
+            _sources_chunk(cx[:m], cy[:m], cax[:m], cay[:m], dlsds[k:e], x0[k:e], y0[k:e],
+                           cos_p[k:e], sin_p[k:e], inv_q[k:e], inv_re2[k:e], c[k:e], b[k:e],
+                           amp[k:e], u_trunc[k:e], u_core[k:e], cap0[k:e], cap1[k:e], u, ubits,
+                           ebuf, mbits, mf, pa, k1bits, k1f, pb, k2bits, k2f, ctmp)
+        g = k if split else 0
+        q = 0
+        for t in range(n):
+            if mk[t] & bit:
+                accs[g, t] += ctmp[q]
+                q += 1
+            else:
+                accs[g, t] += bval[k, brow + jl[t] // bsize] * inv_a
+
+
+@jit_fma
 def _render_row(i, bstate, bbound, bexact, nx, bsize, nbx, xc0, yc0, ps, cax0, cay0, axc, ayc, gx, gy, gx0,
                gy0, h, inv_h, ncol, hxx, hxy, hyy, spread, mfix, sxx, sxy, syy, c2, dmax, q2, sq2,
                sq4, blk_m2, blk_e, blk_es, sub_x, sub_y, sub_ax0, sub_ay0, nsub, ppc, nsrc, ntab, dlsds,
@@ -406,7 +527,7 @@ def _render_row(i, bstate, bbound, bexact, nx, bsize, nbx, xc0, yc0, ps, cax0, c
                rcore, rmax, table, gsup, hsup, rtrunc, jump, tol, area, out, busy, bound, u,
                ubits, ebuf, mbits, mf, pa, k1bits, k1f, pb, k2bits, k2f, accs, tx, ty, ax, ay,
                colx, coly, colsx, colsy, jl, pl, bl, vs, bb, rlo, rhi, ld2, lin, ilo, ihi, split,
-               bval, ne, ne_start):
+               bval, ne, ne_start, bmask, mk, cx, cy, cax, cay, ctmp):
     """One row of :func:`render_blocks` (scratch arrays from the caller; ``accs`` one row per
     row of ``out``)."""
     ngroup = out.shape[0]
@@ -434,6 +555,7 @@ def _render_row(i, bstate, bbound, bexact, nx, bsize, nbx, xc0, yc0, ps, cax0, c
                     out[0, p0 + j] = tot
             elif st != EMPTY:
                 jl[n] = j
+                mk[n] = bmask[blk]
                 n += 1
     if n == 0:
         return
@@ -467,9 +589,21 @@ def _render_row(i, bstate, bbound, bexact, nx, bsize, nbx, xc0, yc0, ps, cax0, c
                                + wx3 * coly[q + 3])
             axc[p] = ax[t]
             ayc[p] = ay[t]
-    _groups_chunk(n, tx, ty, ax, ay, dlsds, x0, y0, cos_p, sin_p, inv_q, inv_re2, c, b, amp,
-                  u_trunc, u_core, cap0, cap1, u, ubits, ebuf, mbits, mf, pa, k1bits, k1f, pb,
-                  k2bits, k2f, accs, split)
+    full = np.int64(-1) if nsrc > 62 else (np.int64(1) << nsrc) - 1
+    partial = False
+    for t in range(n):
+        if mk[t] != full:
+            partial = True
+            break
+    if partial:
+        _masked_chunk(n, mk, jl, brow, bsize, area, tx, ty, ax, ay, dlsds, x0, y0, cos_p, sin_p,
+                      inv_q, inv_re2, c, b, amp, u_trunc, u_core, cap0, cap1, u, ubits, ebuf,
+                      mbits, mf, pa, k1bits, k1f, pb, k2bits, k2f, accs, split, bval, cx, cy,
+                      cax, cay, ctmp)
+    else:
+        _groups_chunk(n, tx, ty, ax, ay, dlsds, x0, y0, cos_p, sin_p, inv_q, inv_re2, c, b,
+                      amp, u_trunc, u_core, cap0, cap1, u, ubits, ebuf, mbits, mf, pa, k1bits,
+                      k1f, pb, k2bits, k2f, accs, split)
     # passed blocks take the centre sample; the per-pixel ones are compacted (index t)
     m = 0
     for t in range(n):

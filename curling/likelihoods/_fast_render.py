@@ -37,7 +37,15 @@ import numpy as np
 from ..data.pixels import pixel_centers
 from ..kernels import dpie_bounds as _db
 from ..kernels import interp as _ki
-from ..kernels.fast_render import CONSTANT, EMPTY, PASSED, PER_PIXEL, classify_blocks, render_blocks
+from ..kernels.fast_render import (
+    CONSTANT,
+    EMPTY,
+    PASSED,
+    PER_PIXEL,
+    classify_blocks,
+    classify_tiles,
+    render_blocks,
+)
 from ..kernels.fast_tiles import collect_fine, collect_nodes, tile_zero_chi2, tiles_chi2
 from ..mass.profiles import add_deflection, add_hessian
 from ._render_tables import _cells, _sample_into, curvature_table, source_tables
@@ -367,21 +375,24 @@ class FastRender:
         state = np.zeros(nt, dtype=np.uint8)
         tbound = np.ascontiguousarray(sbound[self.tile_sup])
         tval = np.zeros((nsrc, nt))
+        tmask = np.full(nt, -1, dtype=np.int64)
         if sel.size:
             axr, ayr = self._tile_rays(packs, sel, free)
             ttol = self.ttol[sel] * tol_scale if tol_scale != 1.0 else self.ttol[sel]
             st = np.empty(sel.size, dtype=np.uint8)
             tb = np.empty(sel.size)
             tv = np.empty((nsrc, sel.size))
-            classify_blocks(self.tx[sel], self.ty[sel], axr[sel], ayr[sel], self.trad[sel],
+            tm = np.empty(sel.size, dtype=np.int64)
+            classify_tiles(self.tx[sel], self.ty[sel], axr[sel], ayr[sel], self.trad[sel],
                             self.tspread[sel], self.tmfix[sel], self.tc2[sel], ttol, m1[sel],
                             m2[sel], err[sel], self.h, self.q2, self.q4, dls, p.x0, p.y0, p.cos_p,
                             p.sin_p, p.inv_q, float(p.core), rmax, table, gsup, hsup, rtrunc,
-                            area, st, tb, tv)
+                            area, st, tb, tv, tm)
             state[sel] = st
             tbound[sel] = tb
             tval[:, sel] = tv
-        return state, tbound, tval
+            tmask[sel] = tm
+        return state, tbound, tval, tmask
     def _render(self, lk, packs, dls, source, pack, tables, tol_scale, split, sparse):
         """The render of :meth:`image` into ``out`` (``sparse``: buffers kept across calls,
         valid at the pixels of the non-empty tiles only); returns ``(out, bound, ne)`` with
@@ -412,7 +423,7 @@ class FastRender:
         tol = self.tol * tol_scale if tol_scale != 1.0 else self.tol
         free = rows[0].size > 0
         nt = self.ntiles
-        state, tbound, tval = self._classify(lk, packs, free, p, dls, rmax, table, gsup, hsup,
+        state, tbound, tval, tmask = self._classify(lk, packs, free, p, dls, rmax, table, gsup, hsup,
                                              rtrunc, tol_scale)
         _blk, (m1, m2, err, err_s, err_f, tbad) = self._memo["part"]
         ne = np.flatnonzero(state != EMPTY)
@@ -465,7 +476,8 @@ class FastRender:
                           self.syy, self.c2, self.dmax, self.q2, self.q4, m2, err, err_s, cc.x,
                           cc.y, cc.ax0, cc.ay0, self.s * self.s, dls, *p.kernel_args(),
                           float(p.core), rmax, table, gsup, hsup, rtrunc, jump, tol,
-                          self.ps * self.ps, out, busy, bound, bool(split), tval, ne, ne_start)
+                          self.ps * self.ps, out, busy, bound, bool(split), tval, ne, ne_start,
+                          tmask)
         # only the per-pixel tiles have pixels sampled s x s and bounds of their own
         ppix = self.tile_pixels(tlist[state[tlist] == PER_PIXEL])
         bz = busy[ppix]
