@@ -464,8 +464,11 @@ class FastRender:
                 ayc[pix] = fy
                 texact[xlist] = 1
         elif tlist.size:
-            # no free deflection: the centres are the fixed part, exactly (only read)
-            axc, ayc = c.ax0, c.ay0
+            # no free deflection: the centres are the fixed part, exactly (only read; writable
+            # copies made once)
+            if "axc_fix" not in self._buf:
+                self._buf["axc_fix"], self._buf["ayc_fix"] = c.ax0.copy(), c.ay0.copy()
+            axc, ayc = self._buf["axc_fix"], self._buf["ayc_fix"]
             texact[:] = 1
         cc = lk._cache
         if ne.size:
