@@ -61,7 +61,7 @@ def _bracket(rlo, rhi, rm, rt, ntab, table, gsup, hsup, k):
     return up, low, gs, hs
 
 
-@pjit
+@jit
 def classify_blocks(bx, by, axr, ayr, brad, bspread, bmfix, bc2, btol, blk_m1, blk_m2, blk_e, h,
                     q2, q4, dlsds, x0, y0, cos_p, sin_p, inv_q, rcore, rmax, table, gsup, hsup,
                     rtrunc, area, bstate, bbound, bval):
@@ -118,16 +118,12 @@ def classify_blocks(bx, by, axr, ayr, brad, bspread, bmfix, bc2, btol, blk_m1, b
         Each source's pixel value in constant blocks (0 elsewhere).
     """
     bmask = np.empty(bx.size, dtype=np.int64)
-    nsrc = x0.size
-    for bi in prange(bx.size):
-        vk = np.empty(nsrc)
-        hk = np.empty(nsrc)
-        _classify_one(bi, bx, by, axr, ayr, brad, bspread, bmfix, bc2, btol, blk_m1, blk_m2,
-                      blk_e, h, q2, q4, dlsds, x0, y0, cos_p, sin_p, inv_q, rcore, rmax, table,
-                      gsup, hsup, rtrunc, area, bstate, bbound, bval, bmask, vk, hk, False)
+    _classify_kernel(bx, by, axr, ayr, brad, bspread, bmfix, bc2, btol, blk_m1, blk_m2, blk_e, h,
+                     q2, q4, dlsds, x0, y0, cos_p, sin_p, inv_q, rcore, rmax, table, gsup, hsup,
+                     rtrunc, area, bstate, bbound, bval, bmask, False)
 
 
-@pjit
+@jit
 def classify_tiles(bx, by, axr, ayr, brad, bspread, bmfix, bc2, btol, blk_m1, blk_m2, blk_e, h,
                    q2, q4, dlsds, x0, y0, cos_p, sin_p, inv_q, rcore, rmax, table, gsup, hsup,
                    rtrunc, area, bstate, bbound, bval, bmask):
@@ -146,109 +142,111 @@ def classify_tiles(bx, by, axr, ayr, brad, bspread, bmfix, bc2, btol, blk_m1, bl
         As :func:`classify_blocks`.
     bmask : 1-D int64 array (nblocks,) (written)
     """
-    nsrc = x0.size
-    for bi in prange(bx.size):
-        vk = np.empty(nsrc)
-        hk = np.empty(nsrc)
-        _classify_one(bi, bx, by, axr, ayr, brad, bspread, bmfix, bc2, btol, blk_m1, blk_m2,
-                      blk_e, h, q2, q4, dlsds, x0, y0, cos_p, sin_p, inv_q, rcore, rmax, table,
-                      gsup, hsup, rtrunc, area, bstate, bbound, bval, bmask, vk, hk, True)
+    _classify_kernel(bx, by, axr, ayr, brad, bspread, bmfix, bc2, btol, blk_m1, blk_m2, blk_e, h,
+                     q2, q4, dlsds, x0, y0, cos_p, sin_p, inv_q, rcore, rmax, table, gsup, hsup,
+                     rtrunc, area, bstate, bbound, bval, bmask, True)
 
 
-@jit
-def _classify_one(bi, bx, by, axr, ayr, brad, bspread, bmfix, bc2, btol, blk_m1, blk_m2, blk_e,
-                  h, q2, q4, dlsds, x0, y0, cos_p, sin_p, inv_q, rcore, rmax, table, gsup, hsup,
-                  rtrunc, area, bstate, bbound, bval, bmask, vk, hk, per_source):
-    """Block ``bi`` of :func:`classify_tiles` (``per_source``) or :func:`classify_blocks`
-    (``vk``, ``hk``: scratch of nsrc)."""
+@pjit
+def _classify_kernel(bx, by, axr, ayr, brad, bspread, bmfix, bc2, btol, blk_m1, blk_m2, blk_e, h,
+                     q2, q4, dlsds, x0, y0, cos_p, sin_p, inv_q, rcore, rmax, table, gsup, hsup,
+                     rtrunc, area, bstate, bbound, bval, bmask, per_source):
+    """The loop of :func:`classify_blocks` and :func:`classify_tiles` (``per_source``), in
+    chunks of blocks (scratch per chunk)."""
     nsrc = x0.size
     ntab = table.shape[1] - 1
     sq2 = math.sqrt(q2)
     sq4 = math.sqrt(q4)
     # sources as bits of an int64: past 62 sources every source is evaluated
     full = np.int64(-1) if nsrc > 62 else (np.int64(1) << nsrc) - 1
-    m1 = blk_m1[bi]
-    m2 = blk_m2[bi]
-    e = blk_e[bi]
-    tx = bx[bi]
-    ty = by[bi]
-    vmax = 0.0
-    vsum = 0.0
-    vhalf = 0.0
-    for k in range(nsrc):
-        vk[k] = 0.0
-        hk[k] = 0.0
-        f = dlsds[k]
-        md = 1.0 + f * m1
-        rho0 = brad[bi] * md + f * bspread[bi]
-        rt = rtrunc[k]
-        rho = rho0 + f * e
-        rc, rlo, rhi = _radius_range(tx, ty, f, axr[bi], ayr[bi], x0[k], y0[k], cos_p[k],
-                                     sin_p[k], inv_q[k], rho)
-        rlo0 = max(0.0, rc - rho0 * inv_q[k])
-        bval[k, bi] = 0.0
-        if rlo0 < rt:
-            up0, low0, _g, _h = _bracket(rlo0, rc + rho0 * inv_q[k], rmax[k], rt, ntab,
-                                         table, gsup, hsup, k)
-            vmax += up0
-            vhalf += 0.5 * (up0 - low0)
-            hk[k] = 0.5 * (up0 - low0)
-            bval[k, bi] = area * 0.5 * (up0 + low0)
-        if rlo >= rt:
-            continue
-        up, low, gs, hs = _bracket(rlo, rhi, rmax[k], rt, ntab, table, gsup, hsup, k)
-        v = up - low
-        smooth = (rhi < rcore) or (rlo > rcore and rhi < rt)
-        if smooth and hs < math.inf:
-            g = gs * inv_q[k]
-            ld = md * sq2 + f * math.sqrt(bc2[bi]) + f * m2 * (h * 0.7071067811865476 * sq2
-                                                               + 0.5 * sq4)
-            v2 = g * f * (e + bmfix[bi] + 0.5 * m2 * q2) \
-                + 0.5 * hs * inv_q[k] * inv_q[k] * ld * ld
-            v = min(v, v2)
-        vk[k] = v
-        vsum += v
-    ve = area * vmax * (1.0 + 1e-9)
-    vb = area * vsum * (1.0 + 1e-9)
-    vc = area * vhalf * (1.0 + 1e-9)
-    bmask[bi] = full
-    if ve <= btol[bi]:
-        bstate[bi] = EMPTY
-        bbound[bi] = ve
-        for k in range(nsrc):
-            bval[k, bi] = 0.0
-    elif vc <= btol[bi]:
-        bstate[bi] = CONSTANT
-        bbound[bi] = vc
-    elif vb <= btol[bi] and (nsrc > 62 or not per_source):
-        bstate[bi] = PASSED
-        bbound[bi] = vb
-    elif vb <= btol[bi]:
-        bstate[bi] = PASSED
-        # the sources taken as constant: those whose half range is within their share,
-        # then the others in order while the bound holds
-        mask = full
-        tot = 0.0
-        for k in range(nsrc):
-            if hk[k] <= vk[k]:
-                mask &= ~(np.int64(1) << k)
-                tot += hk[k]
-            else:
-                tot += vk[k]
-        for k in range(nsrc):
-            if (mask >> k) & 1:
-                t2 = tot - vk[k] + hk[k]
-                if area * t2 * (1.0 + 1e-9) <= btol[bi]:
-                    mask &= ~(np.int64(1) << k)
-                    tot = t2
-        bmask[bi] = mask
-        bbound[bi] = area * tot * (1.0 + 1e-9)
-        for k in range(nsrc):
-            if (mask >> k) & 1:
+    nb = bx.size
+    nch = (nb + 255) // 256
+    for ch in prange(nch):
+        vk = np.empty(nsrc)
+        hk = np.empty(nsrc)
+        for bi in range(ch * 256, min(nb, (ch + 1) * 256)):
+            m1 = blk_m1[bi]
+            m2 = blk_m2[bi]
+            e = blk_e[bi]
+            tx = bx[bi]
+            ty = by[bi]
+            vmax = 0.0
+            vsum = 0.0
+            vhalf = 0.0
+            for k in range(nsrc):
+                vk[k] = 0.0
+                hk[k] = 0.0
+                f = dlsds[k]
+                md = 1.0 + f * m1
+                rho0 = brad[bi] * md + f * bspread[bi]
+                rt = rtrunc[k]
+                rho = rho0 + f * e
+                rc, rlo, rhi = _radius_range(tx, ty, f, axr[bi], ayr[bi], x0[k], y0[k], cos_p[k],
+                                             sin_p[k], inv_q[k], rho)
+                rlo0 = max(0.0, rc - rho0 * inv_q[k])
                 bval[k, bi] = 0.0
-    else:
-        bstate[bi] = PER_PIXEL
-        bbound[bi] = math.inf
+                if rlo0 < rt:
+                    up0, low0, _g, _h = _bracket(rlo0, rc + rho0 * inv_q[k], rmax[k], rt, ntab,
+                                                 table, gsup, hsup, k)
+                    vmax += up0
+                    vhalf += 0.5 * (up0 - low0)
+                    hk[k] = 0.5 * (up0 - low0)
+                    bval[k, bi] = area * 0.5 * (up0 + low0)
+                if rlo >= rt:
+                    continue
+                up, low, gs, hs = _bracket(rlo, rhi, rmax[k], rt, ntab, table, gsup, hsup, k)
+                v = up - low
+                smooth = (rhi < rcore) or (rlo > rcore and rhi < rt)
+                if smooth and hs < math.inf:
+                    g = gs * inv_q[k]
+                    ld = md * sq2 + f * math.sqrt(bc2[bi]) + f * m2 * (h * 0.7071067811865476 * sq2
+                                                                       + 0.5 * sq4)
+                    v2 = g * f * (e + bmfix[bi] + 0.5 * m2 * q2) \
+                        + 0.5 * hs * inv_q[k] * inv_q[k] * ld * ld
+                    v = min(v, v2)
+                vk[k] = v
+                vsum += v
+            ve = area * vmax * (1.0 + 1e-9)
+            vb = area * vsum * (1.0 + 1e-9)
+            vc = area * vhalf * (1.0 + 1e-9)
+            bmask[bi] = full
+            if ve <= btol[bi]:
+                bstate[bi] = EMPTY
+                bbound[bi] = ve
+                for k in range(nsrc):
+                    bval[k, bi] = 0.0
+            elif vc <= btol[bi]:
+                bstate[bi] = CONSTANT
+                bbound[bi] = vc
+            elif vb <= btol[bi] and (nsrc > 62 or not per_source):
+                bstate[bi] = PASSED
+                bbound[bi] = vb
+            elif vb <= btol[bi]:
+                bstate[bi] = PASSED
+                # the sources taken as constant: those whose half range is within their share,
+                # then the others in order while the bound holds
+                mask = full
+                tot = 0.0
+                for k in range(nsrc):
+                    if hk[k] <= vk[k]:
+                        mask &= ~(np.int64(1) << k)
+                        tot += hk[k]
+                    else:
+                        tot += vk[k]
+                for k in range(nsrc):
+                    if (mask >> k) & 1:
+                        t2 = tot - vk[k] + hk[k]
+                        if area * t2 * (1.0 + 1e-9) <= btol[bi]:
+                            mask &= ~(np.int64(1) << k)
+                            tot = t2
+                bmask[bi] = mask
+                bbound[bi] = area * tot * (1.0 + 1e-9)
+                for k in range(nsrc):
+                    if (mask >> k) & 1:
+                        bval[k, bi] = 0.0
+            else:
+                bstate[bi] = PER_PIXEL
+                bbound[bi] = math.inf
 
 
 @jit
