@@ -94,8 +94,11 @@ class Pixelated(Likelihood):
         Largest proven interpolation error (over the blocks) accepted in a call (default
         ``0.01 * pixel_scale``); above it the free deflection is evaluated exactly at the pixel
         centres for that call.
-    block : int >= 1
-        Side (pixels) of the blocks on which the free deflection's derivatives are bounded.
+    block : int >= 1, optional
+        Side (pixels) of the blocks on which the free deflection's derivatives are bounded
+        (default: 16, doubled until the image has at most 1024 blocks: the bounds cost per
+        block, while the interpolation error they bound falls as the fourth power of the pixel
+        size).
     tile : int >= 1
         Side (pixels) of the tiles that the fast render classifies (empty, passed at the pixel
         centres, or bounded pixel by pixel); the largest common divisor with ``block`` is used.
@@ -121,7 +124,7 @@ class Pixelated(Likelihood):
 
     def __init__(self, image, sources, subsample=3, core="auto", truncation=1e-8,
                  zero_point=28.0, *, method=None, tolerance=1e-3, exact=None, adaptive=None,
-                 interpolate=True, interp_step=3, interp_max_error=None, block=16, tile=4, n_table=4096,
+                 interpolate=True, interp_step=3, interp_max_error=None, block=None, tile=4, n_table=4096,
                  free_sources=False, source_priors=None):
         from ..simulate import _core_radius, _pack
         if not isinstance(image, PixelImage):
@@ -168,6 +171,10 @@ class Pixelated(Likelihood):
             raise ValueError(f"pixelated: tolerance (units of the pixel noise) must be finite and "
                              f">= 0, got {tolerance!r}")
         self.tolerance = tau
+        if block is None:
+            block = 16
+            while math.ceil(image.shape[0] / block) * math.ceil(image.shape[1] / block) > 1024:
+                block *= 2
         for nm, v in (("interp_step", interp_step), ("block", block), ("tile", tile)):
             if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < 1:
                 raise ValueError(f"pixelated: {nm} must be an integer >= 1 (pixels), got {v!r}")
@@ -186,8 +193,7 @@ class Pixelated(Likelihood):
         self._tables = self.pack.radial_tables(int(n_table))
         self._jump = np.ascontiguousarray(
             np.where(np.isfinite(self._tables[3]), self.pack.truncation * self.pack.i_e, 0.0))
-        #: per-pixel bound (e-/s per pixel) of the last fast :meth:`model_image` against the full
-        #: s x s sampling (None after a full one)
+        self._lazy_bound = None
         self.last_bound = None
         #: proven interpolation error of the free deflection in the last fast call (arcsec,
         #: largest over the blocks; 0 when exact)
@@ -199,6 +205,22 @@ class Pixelated(Likelihood):
         self._light = _free_sources(self, sources, free_sources, source_priors)
         #: the free source parameters (a tuple of names; False: the sources are fixed)
         self.free_sources = False if self._light is None else self._light.names
+
+    @property
+    def last_bound(self):
+        """Per-pixel bound (e-/s per pixel, the image's shape) of the last fast render against
+        the full s x s sampling (None after a full one); after a fast :meth:`chi2` it is built
+        when first read."""
+        if self._lazy_bound is not None:
+            fast, record = self._lazy_bound
+            self._last_bound = fast.bound_image(record).reshape(self.image.shape)
+            self._lazy_bound = None
+        return self._last_bound
+
+    @last_bound.setter
+    def last_bound(self, value):
+        self._lazy_bound = None
+        self._last_bound = value
 
     @property
     def adaptive(self):
@@ -293,6 +315,16 @@ class Pixelated(Likelihood):
         """The pixel chi2 at ``state``."""
         if self._light is not None:
             return _sl.free_chi2(self, state)
+        packs = state.packs
+        if self._fast is not None and self.image.psf is None and all(k == "dpie" for k in packs):
+            # the fast render's chi2 over the lit tiles only (the other pixels are 0)
+            c2, record = self._fast.chi2(self, packs, np.asarray(state.dls_ds, dtype=float))
+            self.last_bound = None
+            self._lazy_bound = (self._fast, record)
+            self.last_interp_error = self._fast.last_interp_error
+            self.last_n_busy = self._fast.last_n_busy
+            self.last_n_exact = self._fast.last_n_exact
+            return c2
         m = np.ascontiguousarray(self.model_image(state).ravel())
         return pixel_chi2(m, self._data, self._inv_var, self._used)
 
