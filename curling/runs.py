@@ -166,12 +166,19 @@ def build_model(run: str | os.PathLike | RunDir, likelihood: str | list[str],
     per = [{**d, **o} for d, o in zip(fit_defaults(classes), per)]
     lks = [plugins.likelihood_from_run(c, run, mf, data, o) for c, o in zip(classes, per)]
     if free is None:
-        free = mf.priors()
-        for c in classes:
-            adjust = getattr(c, "fit_priors", None)
-            if callable(adjust):
-                free = adjust(free, mf)
+        free = _default_free(classes, mf)
     return Model(model_mass(mf), lks, free=dict(free)), (mf if cluster is None else cluster)
+
+
+def _default_free(classes, mf):
+    """The default free parameters of a fit with these likelihood classes: the model file's,
+    changed by each class's ``fit_priors``."""
+    free = mf.priors()
+    for c in classes:
+        adjust = getattr(c, "fit_priors", None)
+        if callable(adjust):
+            free = adjust(free, mf)
+    return free
 
 
 def fit_defaults(classes: list[Any]) -> list[dict[str, Any]]:
@@ -436,8 +443,19 @@ def _search_start(run, model, likelihood, seed, cluster, out, options=None):
     """The staged blind search (curling.search) with the presearch chain the fit's likelihoods
     declare (:func:`_presearch_names`)."""
     from .search import search
-    chain = [build_model(run, n, cluster)[0] for n in _presearch_names(likelihood)]
+    mf = cluster if isinstance(cluster, ModelFile) else run.model_file()
+    chain = [build_model(run, n, mf, free=_presearch_free(model, n, mf))[0]
+             for n in _presearch_names(likelihood)]
     return search(model, presearch=chain or None, seed=seed, out=out, **(options or {}))
+
+
+def _presearch_free(model, name, mf):
+    """The free parameters of the presearch likelihood ``name`` in a blind start of ``model``:
+    those of the fit that the presearch frees by default; the others are fixed where the fit
+    fixes them (e.g. Omega_m and w in a time-delay fit: a presearch that varied them would
+    climb to a point where the halo compensates for a cosmology the fit does not have)."""
+    own = _default_free([plugins.likelihood_class(name)], mf)
+    return {k: v for k, v in model.priors.items() if k in own}
 
 
 def _presearch_names(likelihood: str | list[str]) -> list[str]:

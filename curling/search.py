@@ -219,7 +219,7 @@ def _bounds(model):
 
 def search(model: Any, presearch: Any = None, *, seed: int = 0, ndraw: int | None = None,
            popsize: int = 10, maxiter: int = 150, local_maxiter: int | None = None,
-           restarts: int = 1, target_maxiter: int | None = None,
+           restarts: int = 1, target_maxiter: int | None = None, ftol: float | None = 0.01,
            out: Callable[[str], Any] | None = print,
            every: float = 2.0) -> SearchResult:
     """Find the posterior mode of ``model`` from its priors alone (the staged search of the
@@ -253,6 +253,14 @@ def search(model: Any, presearch: Any = None, *, seed: int = 0, ndraw: int | Non
         Nelder-Mead iterations per run of the target stage (default ``local_maxiter``; the
         intermediate stages use ``local_maxiter``): a budget for an expensive likelihood (the
         pixelated one costs 15-30 ms a call); the sampler's burn-in finishes the climb.
+    ftol : float or None
+        Stopping rule of every Nelder-Mead run, in ``log_prob`` units (default 0.01): a run stops
+        when ``log_prob`` varies by less than ``ftol`` over its simplex, and restarts from its
+        best point with a fresh simplex while a run gains more than ``ftol``, within
+        ``2 * local_maxiter`` (``2 * target_maxiter``) iterations. The tolerance is absolute:
+        a pixelated likelihood at ``log_prob ~ 3e5`` stops within it as a source-plane one at
+        ``~10`` does. None: the earlier rule (``xatol = fatol = 1e-7``, at most two runs of
+        the budget each), which on a large ``log_prob`` spends the whole budget.
     out : callable(str), optional
         Where progress lines go (default ``print``); None is quiet.
     every : float
@@ -286,6 +294,10 @@ def search(model: Any, presearch: Any = None, *, seed: int = 0, ndraw: int | Non
     restarts = positive_int("restarts", restarts, _OWNER, 1)
     target_maxiter = positive_int("target_maxiter", target_maxiter, _OWNER, 1,
                                   allow_none=True) or local_maxiter
+    if ftol is not None and not (isinstance(ftol, (int, float)) and not isinstance(ftol, bool)
+                                 and math.isfinite(ftol) and ftol > 0):
+        raise ValueError(f"{_OWNER}: ftol must be a finite float > 0 (log_prob units) or None, "
+                         f"got {ftol!r}")
     same = pre is model
     # the climbs after the presearch's own three stages: the intermediate models, then the target
     climbs = [(m, "intermediate", local_maxiter) for m in chain[1:]]
@@ -349,7 +361,7 @@ def search(model: Any, presearch: Any = None, *, seed: int = 0, ndraw: int | Non
     prog.start_stage()
     n0 = f_pre.ncall
     x_pre, f_best = _nelder_mead(f_pre, np.asarray(de.x, dtype=float), bounds, local_maxiter,
-                                 prog, 3, "local (presearch)")
+                                 prog, 3, "local (presearch)", ftol)
     _stage(stages, "local", f_pre.ncall - n0, prog, -f_best)
     prog.line(3, "local (presearch)", f"best log_prob {-f_best:.4g}", force=True)
 
@@ -367,7 +379,8 @@ def search(model: Any, presearch: Any = None, *, seed: int = 0, ndraw: int | Non
         fill = np.asarray(m.prior_transform(np.full(len(mnames), 0.5)), dtype=float)
         fm = _Counted(m, mnames, fill)
         rng = np.random.default_rng([seed, 13] if label == "target" else [seed, 13, k])
-        theta, lp, nrun = _climb(fm, m, cands, cand_names, restarts, budget, prog, k, label, rng)
+        theta, lp, nrun = _climb(fm, m, cands, cand_names, restarts, budget, prog, k, label, rng,
+                                 ftol)
         _stage(stages, label, fm.ncall, prog, lp)
         prog.line(k, label, f"{nrun} run(s), best log_prob {lp:.4g}", force=True)
         # the next climb starts from this one's best, then from the presearch's population
@@ -407,7 +420,7 @@ def _presearch_chain(presearch, model):
     return [presearch]
 
 
-def _climb(f, model, cands, cand_names, restarts, maxiter, prog, k, label, rng):
+def _climb(f, model, cands, cand_names, restarts, maxiter, prog, k, label, rng, ftol=None):
     """Nelder-Mead runs on ``model`` from the first ``restarts`` distinct candidates (given in
     the parameters ``cand_names``) where it is finite; the best end point and its log_prob."""
     names = list(model.param_names)
@@ -425,7 +438,8 @@ def _climb(f, model, cands, cand_names, restarts, maxiter, prog, k, label, rng):
     mb = _bounds(model)
     best_t, best_f = None, math.inf
     for r, s in enumerate(starts):
-        x, fv = _nelder_mead(f, s, mb, maxiter, prog, k, f"{label}, run {r + 1}/{len(starts)}")
+        x, fv = _nelder_mead(f, s, mb, maxiter, prog, k, f"{label}, run {r + 1}/{len(starts)}",
+                             ftol)
         if fv < best_f:
             best_t, best_f = x, fv
     return best_t, -best_f, len(starts)
@@ -444,9 +458,15 @@ def _to_model(x, pnames, names, fill):
     return t
 
 
-def _nelder_mead(f, x0, bounds, maxiter, prog, k, name):
-    """Adaptive Nelder-Mead inside ``bounds``, restarted once from its end point (a simplex
-    collapsed on a ridge restarts with a fresh one)."""
+def _nelder_mead(f, x0, bounds, maxiter, prog, k, name, ftol=None):
+    """Adaptive Nelder-Mead inside ``bounds``, restarted from its end point with a fresh
+    simplex (a simplex collapsed on a ridge restarts with a fresh one).
+
+    With ``ftol`` (log-probability units) a run stops when the spread of ``log_prob`` over its
+    simplex is below ``ftol``, and the restarts go on while a run gains more than ``ftol``, up
+    to ``2 * maxiter`` iterations in all; without it each run ends at ``xatol = fatol = 1e-7``
+    or after ``maxiter`` iterations, and one restart follows a run that gained.
+    """
     from scipy import optimize
 
     it = [0]
@@ -458,13 +478,21 @@ def _nelder_mead(f, x0, bounds, maxiter, prog, k, name):
                   f"{-float(intermediate_result.fun):.4g}", min(it[0] / total, 0.99))
 
     x, fv = np.asarray(x0, dtype=float), f(x0)
-    for _ in range(2):
+    if ftol is None:
+        tols, runs = {"xatol": 1e-7, "fatol": 1e-7}, 2
+    else:
+        # the spread of -log_prob over the simplex alone decides (xatol never binds)
+        tols, runs = {"xatol": math.inf, "fatol": float(ftol)}, 10 ** 6
+    for _ in range(runs):
+        left = maxiter if ftol is None else total - it[0]
+        if left < 1:
+            break
         r = optimize.minimize(f, x, method="Nelder-Mead", bounds=[tuple(b) for b in bounds],
-                              callback=cb, options={"maxiter": maxiter, "adaptive": True,
-                                                    "xatol": 1e-7, "fatol": 1e-7})
+                              callback=cb, options={"maxiter": left, "adaptive": True, **tols})
+        gain = fv - float(r.fun)
         if r.fun < fv:
             x, fv = np.asarray(r.x, dtype=float), float(r.fun)
-        else:
+        if not gain > (0.0 if ftol is None else ftol):
             break
     return x, fv
 
