@@ -405,6 +405,36 @@ def test_macs0138_h0_recovered_blind_start(macs0138):
 
 
 @pytest.mark.slow
+def test_macs0138_h0_recovered_from_the_staged_search(macs0138):
+    """time_delay + image_plane on the noisy mock, halo1's 7 parameters and H0 free (the priors
+    of ``curling fit``), started blind as ``curling fit --start search``: the staged search from
+    the priors (presearch: the source plane with the fit's free parameters less H0, Omega_m and
+    w fixed as in the fit), walkers from its curvature, then emcee: the input H0 = 70 lies
+    within the posterior (3 half-widths of the 16-84 % interval of the median), which is much
+    narrower than the prior; the search itself never sees the input values. H0's prior is
+    50-110 km/s/Mpc here: the search starts H0 at its prior's midpoint, which for ``curling
+    fit``'s 40-100 is the input value itself."""
+    from curling.likelihoods.source_plane import SourcePlane
+    from curling.parameters import paper_priors
+    from curling.samplers.emcee import EmceeSampler
+    from curling.search import search
+    c = macs0138
+    free = {**TimeDelay.fit_priors(paper_priors(c.truth)), "cosmology.h0": Uniform(50.0, 110.0)}
+    model = Model(c.mass, [ImagePlane.for_cluster(c), TimeDelay.for_cluster(c)], free)
+    pre = Model(c.mass, [SourcePlane.for_cluster(c)],
+                {k: v for k, v in free.items() if k != "cosmology.h0"})
+    found = search(model, presearch=pre, seed=0, out=None)
+    assert found.log_prob > -math.inf
+    res = EmceeSampler(nwalkers=32, nsteps=2500, burn=1000, seed=3,
+                       start=found.walkers(32, model, seed=3), progress=False).run(model)
+    lo, med, hi = res.quantiles([0.16, 0.5, 0.84])[:, model.param_names.index("cosmology.h0")]
+    print(f"H0 = {med:.2f} +{hi - med:.2f} -{med - lo:.2f}; search at H0 = "
+          f"{found.best_fit['cosmology.h0']:.2f} ({found.ncall} calls)")
+    assert abs(med - 70.0) < 3.0 * 0.5 * (hi - lo)
+    assert hi - lo < 10.0
+
+
+@pytest.mark.slow
 def test_time_delay_experiment_example_quick(tmp_path):
     """examples/time_delay_experiment.py --quick --free-omega-m runs as written (simulate,
     curling fit, the pixelated fit, the fit with Omega_m free, the table and the figure) and
