@@ -30,6 +30,9 @@ from .model import Model
 __all__ = ["RunDir", "build_model", "fit", "write_model_par", "LIKELIHOODS", "SHORT",  # noqa: F822
            "PAPER"]
 
+#: the stopping rule (log_prob units) of the Nelder-Mead runs of a blind start
+#: (:func:`curling.search.search`'s ``ftol``; docs/sampling.md)
+SEARCH_FTOL = 0.01
 #: the starts of the walkers :func:`fit` knows ("search" is the default; "truth" reads the
 #: input values and is for tests and comparisons only)
 STARTS = ("search", "map", "prior", "truth")
@@ -286,7 +289,8 @@ def fit(run: str | os.PathLike | RunDir, likelihood: str | list[str] = "image_pl
         Where the search's progress lines go (default ``print`` when ``progress``).
     search_options : dict, optional
         Options of :func:`curling.search.search` (e.g. ``{"target_maxiter": 300}``, a budget
-        for an expensive likelihood).
+        for an expensive likelihood); ``ftol`` defaults to :data:`SEARCH_FTOL` (0.01 in
+        ``log_prob``: the climbs stop there instead of spending their budget).
     likelihood_options : dict, optional
         Likelihood constructor options (``{"free_sources": True}``: the pixelated sources' shape
         parameters free, fluxes solved; :func:`split_likelihood_options`); recorded in
@@ -446,7 +450,8 @@ def _search_start(run, model, likelihood, seed, cluster, out, options=None):
     mf = cluster if isinstance(cluster, ModelFile) else run.model_file()
     chain = [build_model(run, n, mf, free=_presearch_free(model, n, mf))[0]
              for n in _presearch_names(likelihood)]
-    return search(model, presearch=chain or None, seed=seed, out=out, **(options or {}))
+    opts = {"ftol": SEARCH_FTOL, **(options or {})}
+    return search(model, presearch=chain or None, seed=seed, out=out, **opts)
 
 
 def _presearch_free(model, name, mf):

@@ -9,6 +9,9 @@ prior draw (a draw that loses an observed image). :func:`search` finds the mode 
    differential_evolution``) on the presearch posterior inside the prior bounds, its population
    started from the best draws;
 3. **local**: Nelder-Mead (adaptive simplex) on the presearch posterior from the global best;
+   with ``ftol`` every Nelder-Mead run of the search stops when ``log_prob`` varies by less
+   than ``ftol`` (log-probability units) over its simplex, and restarts from its best point
+   with a fresh simplex while a run gains more than ``ftol``;
 4. **intermediate** (one stage per further presearch model, e.g. the image-plane likelihood
    of the same images before a pixelated fit): Nelder-Mead restarts on that model's posterior
    from the best points of the stage before where it is finite;
@@ -219,7 +222,7 @@ def _bounds(model):
 
 def search(model: Any, presearch: Any = None, *, seed: int = 0, ndraw: int | None = None,
            popsize: int = 10, maxiter: int = 150, local_maxiter: int | None = None,
-           restarts: int = 1, target_maxiter: int | None = None, ftol: float | None = 0.01,
+           restarts: int = 1, target_maxiter: int | None = None, ftol: float | None = None,
            out: Callable[[str], Any] | None = print,
            every: float = 2.0) -> SearchResult:
     """Find the posterior mode of ``model`` from its priors alone (the staged search of the
@@ -253,14 +256,16 @@ def search(model: Any, presearch: Any = None, *, seed: int = 0, ndraw: int | Non
         Nelder-Mead iterations per run of the target stage (default ``local_maxiter``; the
         intermediate stages use ``local_maxiter``): a budget for an expensive likelihood (the
         pixelated one costs 15-30 ms a call); the sampler's burn-in finishes the climb.
-    ftol : float or None
-        Stopping rule of every Nelder-Mead run, in ``log_prob`` units (default 0.01): a run stops
-        when ``log_prob`` varies by less than ``ftol`` over its simplex, and restarts from its
-        best point with a fresh simplex while a run gains more than ``ftol``, within
-        ``2 * local_maxiter`` (``2 * target_maxiter``) iterations. The tolerance is absolute:
-        a pixelated likelihood at ``log_prob ~ 3e5`` stops within it as a source-plane one at
-        ``~10`` does. None: the earlier rule (``xatol = fatol = 1e-7``, at most two runs of
-        the budget each), which on a large ``log_prob`` spends the whole budget.
+    ftol : float, optional
+        A stopping rule of every Nelder-Mead run in ``log_prob`` units (``curling fit`` uses
+        0.01): a run stops when ``log_prob`` varies by less than ``ftol`` over its simplex, and
+        restarts from its best point with a fresh simplex while a run gains more than ``ftol``,
+        within ``2 * local_maxiter`` (``2 * target_maxiter``) iterations. The tolerance is
+        absolute: a pixelated likelihood at ``log_prob ~ 3e5`` stops within it as a
+        source-plane one at ``~10`` does, and the end point is within about ``ftol`` of the
+        local maximum. Default None: ``xatol = fatol = 1e-7`` (in the parameters' units and in
+        ``log_prob``), at most two runs of the budget each; it polishes a mode to 1e-7 but at
+        ``log_prob ~ 3e5`` it is never met and spends the whole budget.
     out : callable(str), optional
         Where progress lines go (default ``print``); None is quiet.
     every : float

@@ -72,6 +72,16 @@ def test_ftol_restarts_until_a_run_gains_less_than_ftol():
     assert _target(found)["ncall"] < 2 * 4000
 
 
+def test_fit_searches_with_ftol_by_default():
+    """``curling fit --start search`` stops its climbs in log_prob units (a pixelated climb at
+    log_prob ~ 3e5 would otherwise spend its budget); ``search`` itself keeps the tight rule."""
+    import inspect
+
+    from curling.runs import SEARCH_FTOL
+    assert SEARCH_FTOL == 0.01
+    assert inspect.signature(search).parameters["ftol"].default is None
+
+
 @pytest.mark.parametrize("bad", [0, -0.1, math.inf, math.nan, "0.01", True])
 def test_ftol_must_be_a_positive_float(bad):
     with pytest.raises(ValueError, match="ftol must be a finite float > 0"):
