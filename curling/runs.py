@@ -458,9 +458,10 @@ def _presearch_free(model, name, mf):
     """The free parameters of the presearch likelihood ``name`` in a blind start of ``model``:
     those of the fit that the presearch frees by default; the others are fixed where the fit
     fixes them (e.g. Omega_m and w in a time-delay fit: a presearch that varied them would
-    climb to a point where the halo compensates for a cosmology the fit does not have)."""
+    climb to a point where the halo compensates for a cosmology the fit does not have); the
+    presearch's own defaults (None) when they share none."""
     own = _default_free([plugins.likelihood_class(name)], mf)
-    return {k: v for k, v in model.priors.items() if k in own}
+    return {k: v for k, v in model.priors.items() if k in own} or None
 
 
 def _presearch_names(likelihood: str | list[str]) -> list[str]:
