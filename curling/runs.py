@@ -30,6 +30,9 @@ from .model import Model
 __all__ = ["RunDir", "build_model", "fit", "write_model_par", "LIKELIHOODS", "SHORT",  # noqa: F822
            "PAPER"]
 
+#: the stopping rule (log_prob units) of the Nelder-Mead runs of a blind start
+#: (:func:`curling.search.search`'s ``ftol``; docs/sampling.md)
+SEARCH_FTOL = 0.01
 #: the starts of the walkers :func:`fit` knows ("search" is the default; "truth" reads the
 #: input values and is for tests and comparisons only)
 STARTS = ("search", "map", "prior", "truth")
@@ -166,12 +169,19 @@ def build_model(run: str | os.PathLike | RunDir, likelihood: str | list[str],
     per = [{**d, **o} for d, o in zip(fit_defaults(classes), per)]
     lks = [plugins.likelihood_from_run(c, run, mf, data, o) for c, o in zip(classes, per)]
     if free is None:
-        free = mf.priors()
-        for c in classes:
-            adjust = getattr(c, "fit_priors", None)
-            if callable(adjust):
-                free = adjust(free, mf)
+        free = _default_free(classes, mf)
     return Model(model_mass(mf), lks, free=dict(free)), (mf if cluster is None else cluster)
+
+
+def _default_free(classes, mf):
+    """The default free parameters of a fit with these likelihood classes: the model file's,
+    changed by each class's ``fit_priors``."""
+    free = mf.priors()
+    for c in classes:
+        adjust = getattr(c, "fit_priors", None)
+        if callable(adjust):
+            free = adjust(free, mf)
+    return free
 
 
 def fit_defaults(classes: list[Any]) -> list[dict[str, Any]]:
@@ -279,7 +289,8 @@ def fit(run: str | os.PathLike | RunDir, likelihood: str | list[str] = "image_pl
         Where the search's progress lines go (default ``print`` when ``progress``).
     search_options : dict, optional
         Options of :func:`curling.search.search` (e.g. ``{"target_maxiter": 300}``, a budget
-        for an expensive likelihood).
+        for an expensive likelihood); ``ftol`` defaults to :data:`SEARCH_FTOL` (0.01 in
+        ``log_prob``: the climbs stop there instead of spending their budget).
     likelihood_options : dict, optional
         Likelihood constructor options (``{"free_sources": True}``: the pixelated sources' shape
         parameters free, fluxes solved; :func:`split_likelihood_options`); recorded in
@@ -444,8 +455,21 @@ def _search_start(run, model, likelihood, seed, cluster, out, options=None):
     """The staged blind search (curling.search) with the presearch chain the fit's likelihoods
     declare (:func:`_presearch_names`)."""
     from .search import search
-    chain = [build_model(run, n, cluster)[0] for n in _presearch_names(likelihood)]
-    return search(model, presearch=chain or None, seed=seed, out=out, **(options or {}))
+    mf = cluster if isinstance(cluster, ModelFile) else run.model_file()
+    chain = [build_model(run, n, mf, free=_presearch_free(model, n, mf))[0]
+             for n in _presearch_names(likelihood)]
+    opts = {"ftol": SEARCH_FTOL, **(options or {})}
+    return search(model, presearch=chain or None, seed=seed, out=out, **opts)
+
+
+def _presearch_free(model, name, mf):
+    """The free parameters of the presearch likelihood ``name`` in a blind start of ``model``:
+    those of the fit that the presearch frees by default; the others are fixed where the fit
+    fixes them (e.g. Omega_m and w in a time-delay fit: a presearch that varied them would
+    climb to a point where the halo compensates for a cosmology the fit does not have); the
+    presearch's own defaults (None) when they share none."""
+    own = _default_free([plugins.likelihood_class(name)], mf)
+    return {k: v for k, v in model.priors.items() if k in own} or None
 
 
 def _presearch_names(likelihood: str | list[str]) -> list[str]:
