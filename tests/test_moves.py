@@ -212,6 +212,106 @@ def test_reparametrisation_maps_and_jacobian():
         {"halo1.r_cut": "inverse", "bcg.r_cut": "inverse"}
 
 
+
+def test_cartesian_ellipticity_maps_and_jacobian():
+    """(e, theta) <-> (e cos 2 theta, e sin 2 theta) with the angle's branch centred on its
+    prior, and ln|dx/dy| against central differences of to_params."""
+    names = ("a", "h.e", "h.theta", "c")
+    r = Reparametrisation(names, {"a": "inverse", "h.e": "cartesian", "c": "log"},
+                          lower=[1.0, 0.0, 100.0, 0.1], upper=[9.0, 0.95, 190.0, 5.0])
+    x = np.array([[2.0, 0.3, 110.0, 0.5], [5.0, 0.9, 181.0, 2.0], [3.0, 0.01, 145.0, 1.0]])
+    y = r.to_sampler(x)
+    phi = np.radians(2 * x[:, 2])
+    assert np.allclose(y[:, 1], x[:, 1] * np.cos(phi)) and np.allclose(y[:, 2], x[:, 1] * np.sin(phi))
+    assert np.allclose(r.to_params(y), x, rtol=1e-12, atol=1e-12)
+    # every angle of the pair maps into the branch (145 - 90, 145 + 90] deg
+    ang = np.linspace(-np.pi, np.pi, 37)
+    th = r.to_params(np.column_stack([np.full(37, 2.0), np.cos(ang), np.sin(ang),
+                                      np.zeros(37)]))[:, 2]
+    assert np.all((th > 55.0 - 1e-9) & (th <= 235.0 + 1e-9))
+    assert np.allclose(np.cos(np.radians(2 * th)), np.cos(ang)) and \
+        np.allclose(np.sin(np.radians(2 * th)), np.sin(ang))
+    h = 1e-6
+    for row in y:
+        jac = np.empty((4, 4))
+        for j in range(4):
+            dy = np.zeros(4)
+            dy[j] = h * max(abs(row[j]), 1e-3)
+            jac[:, j] = (r.to_params(row + dy) - r.to_params(row - dy)) / (2 * dy[j])
+        assert r.log_jacobian(row) == pytest.approx(math.log(abs(np.linalg.det(jac))), abs=1e-5)
+    assert r.log_jacobian(np.array([0.5, 0.0, 0.0, 0.0])) == -math.inf      # e = 0: no angle
+    assert default_reparam(["h.x", "h.e", "h.theta", "g.e", "s.gamma", "s.theta"]) == \
+        {"h.e": "cartesian"}
+    assert default_reparam(["h.e", "h.theta"], ellipticity=False) == {}
+    with pytest.raises(ValueError, match="at most 180 deg"):
+        Reparametrisation(("h.e", "h.theta"), {"h.e": "cartesian"}, lower=[0, -100],
+                          upper=[0.9, 100])
+    with pytest.raises(ValueError, match="angle 'h.theta', which is not free"):
+        Reparametrisation(("h.e",), {"h.e": "cartesian"})
+    with pytest.raises(ValueError, match="ellipticity '<component>.e'"):
+        Reparametrisation(("h.x", "h.theta"), {"h.x": "cartesian"})
+    with pytest.raises(ValueError, match="cannot have a transform of its own"):
+        Reparametrisation(("h.e", "h.theta"), {"h.e": "cartesian", "h.theta": "log"})
+
+
+class FlatEllipticity(BatchedGauss2D):
+    """A posterior flat in (e, theta) on [0, 0.9] x [-30, 60] deg: its marginals are uniform,
+    e of mean 0.45 and variance 0.9^2 / 12, theta of mean 15 deg and variance 90^2 / 12.
+    Sampled in (e1, e2) without the Jacobian 1 / e, e would follow p(e) = 2 e / 0.81 (mean 0.6)."""
+
+    param_names = ("h.e", "h.theta")
+
+    def __init__(self):
+        super().__init__()
+        self.lo, self.hi = np.array([0.0, -30.0]), np.array([0.9, 60.0])
+
+    def log_prior(self, t):
+        t = np.asarray(t, float)
+        return 0.0 if np.all((t >= self.lo) & (t <= self.hi)) else -math.inf
+
+    def log_likelihood(self, t):
+        return 0.0
+
+    def log_prob(self, t):
+        return self.log_prior(t)
+
+    def prior_transform(self, u):
+        return self.lo + (self.hi - self.lo) * np.asarray(u, float)
+
+    def log_prob_batch(self, t, log_likelihood=False):
+        t = np.asarray(t, float)
+        inside = np.all((t >= self.lo) & (t <= self.hi), axis=1)
+        lp = np.where(inside, 0.0, -np.inf)
+        return lp, lp
+
+
+def test_cartesian_ellipticity_chain_samples_the_posterior(tmp_path):
+    m = FlatEllipticity()
+    kw = dict(nwalkers=32, nsteps=4000, burn=400, seed=3, start=np.array([0.45, 15.0]),
+              init_scale=0.3, moves="de", reparam="auto")
+    res = run(m, **kw)
+    assert res.settings["reparam"] == {"h.e": "cartesian"}
+    for j, (mean, var) in enumerate([(0.45, 0.81 / 12), (15.0, 8100.0 / 12)]):
+        x = res.samples[:, j]
+        se = math.sqrt(var / res.ess[j])
+        assert abs(x.mean() - mean) < 4 * se, (j, x.mean(), se)
+        assert abs(x.var() / var - 1) < 0.1, (j, x.var(), var)
+    assert np.all((res.samples >= m.lo) & (res.samples <= m.hi))
+    # interrupted and resumed: the same chain; a checkpoint of another space is refused
+    ck = str(tmp_path / "e.h5")
+    kw["nsteps"] = 900
+    res = run(m, **kw)
+
+    def stop(it, state):
+        if it == 500:
+            raise KeyboardInterrupt
+    with pytest.raises(KeyboardInterrupt):
+        run(m, **kw, checkpoint=ck, callback=stop)
+    assert np.array_equal(run(m, **kw, checkpoint=ck).chain, res.chain)
+    with pytest.raises(ValueError, match="other settings.*reparam: checkpoint "
+                                         "\\{'h.e': 'cartesian'\\}, now None"):
+        run(m, **{**kw, "reparam": None}, checkpoint=ck)
+
 class CutGauss(BatchedGauss2D):
     param_names = ("h.r_cut", "b")
 

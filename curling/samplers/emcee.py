@@ -425,16 +425,17 @@ class EmceeSampler(Sampler):
         if self.reparam is None:
             return None
         lower = np.asarray(model.prior_transform(np.zeros(ndim)), dtype=float)
+        upper = np.asarray(model.prior_transform(np.ones(ndim)), dtype=float)
         if isinstance(self.reparam, str):
             # "auto": the default transforms where the prior's support allows them
-            low = dict(zip(names, lower))
-            kinds = {n: k for n, k in default_reparam(names).items() if low[n] > 0}
+            kinds = {n: k for n, k in default_reparam(names).items()
+                     if _auto_allowed(n, k, dict(zip(names, lower)), dict(zip(names, upper)))}
         else:
             kinds = self.reparam
         if not kinds:
             return None
         try:
-            return Reparametrisation(names, kinds, lower=lower)
+            return Reparametrisation(names, kinds, lower=lower, upper=upper)
         except (TypeError, ValueError) as exc:
             raise ValueError(f"{_OWNER}: reparam={self.reparam!r}: {exc}") from None
 
@@ -657,6 +658,17 @@ def _tau(chain):
     if chain.shape[0] < 2:
         return np.full(chain.shape[2], np.inf)
     return np.maximum(integrated_time(chain, max_rows=TAU_ROWS), 1.0)
+
+
+def _auto_allowed(name, kind, low, high):
+    """Whether ``reparam="auto"`` applies the default transform ``kind`` to ``name``: a positive
+    lower bound for 1 / x; a modulus >= 0 and an angle's prior of at most 180 deg for the
+    Cartesian ellipticity."""
+    if kind != "cartesian":
+        return low[name] > 0
+    t = f"{name.rpartition('.')[0]}.theta"
+    return bool(low[name] >= 0 and np.isfinite(low[t]) and np.isfinite(high[t]) and
+                high[t] - low[t] <= 180.0)
 
 
 def _is_prior_start(s):
