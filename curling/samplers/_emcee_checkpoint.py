@@ -79,3 +79,23 @@ def read_checkpoint(path):
                 "sampler_coords": (f["sampler_coords"][()] if "sampler_coords" in f else None),
                 "initial": (g["coords"][()], g["log_prob"][()], g["log_likelihood"][()]),
                 "random_state": rs}
+
+
+def check_resume(chk, fp, settings, path):
+    if chk["fingerprint"] != fp:
+        raise ValueError(f"{_OWNER}: the checkpoint {path} belongs to another model (fingerprint "
+                         f"{chk['fingerprint']!r}, this model {fp!r}); delete it, choose another "
+                         f"checkpoint file, or pass resume=False to overwrite it")
+    old = chk["settings"]
+    keys = list(settings) + [k for k in old if k not in settings]
+    diff = {k: (old.get(k), settings.get(k)) for k in keys
+            if _norm(old.get(k)) != _norm(settings.get(k))}
+    if diff:
+        txt = "; ".join(f"{k}: checkpoint {a!r}, now {b!r}" for k, (a, b) in diff.items())
+        raise ValueError(f"{_OWNER}: the checkpoint {path} was written with other settings "
+                         f"({txt}); use the same settings to resume, or resume=False to start "
+                         f"afresh (nsteps, burn, thin, progress and pool may change)")
+
+
+def _norm(v):
+    return json.loads(json.dumps(v))

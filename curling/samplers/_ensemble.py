@@ -120,3 +120,37 @@ class Ensemble:
             k = int(cdf.searchsorted(self.random.random_sample(), side="right"))
             state, _ = moves[k].propose(model, state)
             yield state
+
+
+#: the named move mixes of the ``moves`` option (the moves of :mod:`curling.samplers.moves`:
+#: differential evolution vectorised over the walkers)
+MOVES = {"stretch": "emcee's stretch move (a = 2)",
+         "de": "0.8 DEMove + 0.2 DESnookerMove (differential evolution, ter Braak & Vrugt 2008; "
+               "curling.samplers.moves)",
+         "stretch-de": "0.5 StretchMove + 0.5 DEMove (curling.samplers.moves)"}
+
+
+def make_moves(moves):
+    """emcee's moves of a ``moves`` option (a name of MOVES: new move objects per run)."""
+    if not isinstance(moves, str):
+        return moves
+    from emcee.moves import StretchMove
+
+    from . import moves as cm
+    return {"stretch": lambda: None,
+            "de": lambda: [(cm.DEMove(), 0.8), (cm.DESnookerMove(), 0.2)],
+            "stretch-de": lambda: [(StretchMove(), 0.5), (cm.DEMove(), 0.5)]}[moves]()
+
+
+def moves_description(moves):
+    if isinstance(moves, str):
+        # the mix's content, so that a checkpoint of another mix of the same name is refused
+        return moves if moves == "stretch" else f"{moves}: {MOVES[moves]}"
+    if moves is None:
+        return "StretchMove(a=2.0)"
+    if isinstance(moves, (int, float)):
+        return float(moves)             # the weight of a (move, weight) pair
+    if isinstance(moves, (list, tuple)):
+        return [moves_description(m) for m in moves]
+    d = {k: v for k, v in sorted(vars(moves).items()) if isinstance(v, (int, float, str, bool))}
+    return f"{type(moves).__module__}.{type(moves).__name__}({d})"

@@ -17,8 +17,6 @@ the parameters (``reparam``, :class:`curling.parameters.Reparametrisation`).
 """
 from __future__ import annotations
 
-import hashlib
-import json
 import math
 import os
 import sys
@@ -31,28 +29,19 @@ from .. import parallel
 from .._files import remove_stale_temporaries
 from .._stack import user_stacklevel
 from .._validate import check_model, model_fingerprint, positive_int, resolve_seed
-from ..convergence import integrated_time
 from ..parameters import Reparametrisation, default_reparam
 from ..results import ConvergenceWarning, Results, convergence_diagnostics, convergence_verdict
-from ._emcee_checkpoint import CHECKPOINT_FORMAT, CHECKPOINT_FORMAT_VERSION, read_checkpoint
+from . import _emcee_start as _start
+from ._emcee_checkpoint import CHECKPOINT_FORMAT, CHECKPOINT_FORMAT_VERSION, check_resume, read_checkpoint
 from ._emcee_checkpoint import write_checkpoint as _write_checkpoint
-from ._ensemble import Ensemble
+from ._emcee_checks import CHECK_GROWTH, TAU_ROWS, Checks, Store, due
+from ._ensemble import MOVES, Ensemble, make_moves, moves_description
 from .base import Sampler
 
-__all__ = ["EmceeSampler", "read_checkpoint", "CHECKPOINT_FORMAT", "CHECKPOINT_FORMAT_VERSION"]
+__all__ = ["EmceeSampler", "read_checkpoint", "CHECKPOINT_FORMAT", "CHECKPOINT_FORMAT_VERSION",
+           "MOVES", "CHECK_GROWTH", "TAU_ROWS"]
 
 _OWNER = "EmceeSampler"
-#: the named move mixes of the ``moves`` option (the moves of :mod:`curling.samplers.moves`:
-#: differential evolution vectorised over the walkers)
-MOVES = {"stretch": "emcee's stretch move (a = 2)",
-         "de": "0.8 DEMove + 0.2 DESnookerMove (differential evolution, ter Braak & Vrugt 2008; "
-               "curling.samplers.moves)",
-         "stretch-de": "0.5 StretchMove + 0.5 DEMove (curling.samplers.moves)"}
-#: a convergence check is due when the chain grew by this fraction since the last one
-CHECK_GROWTH = 0.05
-#: the convergence checks estimate tau on the chain thinned to at most this many steps
-TAU_ROWS = 4096
-
 
 class EmceeSampler(Sampler):
     """emcee's ``EnsembleSampler`` as a plugin: ``EmceeSampler(**options).run(model)``.
@@ -241,7 +230,7 @@ class EmceeSampler(Sampler):
         if nwalkers < 2 * ndim:
             raise ValueError(f"{_OWNER}: nwalkers must be >= 2 * ndim = {2 * ndim} for the "
                              f"{ndim} parameters {list(names)}, got nwalkers={nwalkers}")
-        start_desc = self._start_description(names, ndim, nwalkers)
+        start_desc = _start.start_description(self, names, ndim, nwalkers)
         fp = model_fingerprint(model)
         mapper, call, size, pool_desc = parallel.resolve(self.pool, model, fp, _OWNER)
         f = call("log_prob_blob")
@@ -262,12 +251,12 @@ class EmceeSampler(Sampler):
             seed = resolve_seed(None, _OWNER)
         reparam = self._reparam(model, names, ndim)
         chain_settings = {"nwalkers": nwalkers, "ndim": ndim, "param_names": list(names),
-                          "seed": seed, "moves": _moves_description(self.moves),
+                          "seed": seed, "moves": moves_description(self.moves),
                           "start": start_desc}
         if reparam:
             chain_settings["reparam"] = dict(reparam.kinds)
         if chk is not None:
-            _check_resume(chk, fp, chain_settings, self.checkpoint)
+            check_resume(chk, fp, chain_settings, self.checkpoint)
 
         if not _vectorized(model, self.pool):
             def evaluate(x):
@@ -276,12 +265,12 @@ class EmceeSampler(Sampler):
         else:
             def evaluate(x):
                 return model.log_prob_batch(x, log_likelihood=True)
-        ens = Ensemble(_make_moves(self.moves), evaluate, reparam, names)
+        ens = Ensemble(make_moves(self.moves), evaluate, reparam, names)
         nsteps = self.nsteps
-        store = _Store(nsteps, nwalkers, ndim)
+        store = Store(nsteps, nwalkers, ndim)
         ncall = 0
         if chk is None:
-            p0, lp0, ll0 = self._initial(model, names, ndim, nwalkers, seed, mapper, f)
+            p0, lp0, ll0 = _start.initial(self, model, names, ndim, nwalkers, seed, mapper, f)
             ncall += self._ncall_init
             accepted = np.zeros(nwalkers, dtype=np.int64)
             it0 = 0
@@ -325,7 +314,7 @@ class EmceeSampler(Sampler):
         show = self.progress
         if show is None:
             show = sys.stderr.isatty()
-        checks = _Checks(self)
+        checks = Checks(self)
         stopped_by = "nsteps"
         stop = checks.replay(store.chain, it0) if (self.converge and chk is not None) else False
         pbar = None
@@ -353,7 +342,7 @@ class EmceeSampler(Sampler):
                     it += 1
                     ncall += nwalkers
                     pbar.update(1)
-                    if it < nsteps and _due(it, written, self._ck_every, self._ck_growth):
+                    if it < nsteps and due(it, written, self._ck_every, self._ck_growth):
                         save(it)
                         written = it
                     if self.callback is not None:
@@ -446,142 +435,6 @@ class EmceeSampler(Sampler):
         return int(round(0.3 * n)) if self.converge else min(self.burn, max(n - 1, 0))
 
     # -- initial positions ------------------------------------------------------------------------
-    def _start_description(self, names, ndim, nwalkers):
-        s = self.start
-        if s is None or (isinstance(s, str) and s == "prior"):
-            return "prior"
-        if isinstance(s, dict):
-            missing = [n for n in names if n not in s]
-            if missing:
-                raise ValueError(f"{_OWNER}: start lacks the parameters {missing}")
-            s = [s[n] for n in names]
-        elif hasattr(s, "theta"):
-            s = s.theta
-        try:
-            arr = np.array(s, dtype=float)
-        except (TypeError, ValueError):
-            raise TypeError(f"{_OWNER}: start must be None, an array of shape ({ndim},) or "
-                            f"({nwalkers}, {ndim}), a dict or a MAP result, got {s!r}") from None
-        if arr.shape == (ndim,):
-            bad = [n for n, v in zip(names, arr) if not np.isfinite(v)]
-            if bad:
-                raise ValueError(f"{_OWNER}: start has non-finite values for {bad}: "
-                                 f"{dict(zip(names, arr.tolist()))}")
-            self._start_array = arr
-            return {"ball": arr.tolist(), "init_scale": self.init_scale}
-        if arr.shape == (nwalkers, ndim):
-            bad = np.flatnonzero(~np.all(np.isfinite(arr), axis=1))
-            if bad.size:
-                raise ValueError(f"{_OWNER}: start has non-finite initial positions for walkers "
-                                 f"{bad.tolist()[:10]} (e.g. {arr[bad[0]].tolist()}); all "
-                                 f"must be finite and inside the prior")
-            self._start_array = arr
-            return {"positions_sha256": hashlib.sha256(
-                np.ascontiguousarray(arr, dtype="<f8").tobytes()).hexdigest()}
-        raise ValueError(f"{_OWNER}: start must have shape ({ndim},) (a ball centre) or "
-                         f"({nwalkers}, {ndim}) (one position per walker), got {arr.shape}")
-
-    def _initial(self, model, names, ndim, nwalkers, seed, mapper, f):
-        rng = np.random.default_rng([seed, 1])
-        s = self.start
-        explicit = None
-        if s is None or isinstance(s, str):
-            def draw(k):
-                u = rng.random((k, ndim))
-                return np.array([np.asarray(model.prior_transform(ui), dtype=float)
-                                 for ui in u]).reshape(k, ndim)
-        else:
-            arr = self._start_array
-            if arr.ndim == 2:
-                explicit = arr
-            else:
-                lo = np.asarray(model.prior_transform(np.full(ndim, 0.16)), dtype=float)
-                hi = np.asarray(model.prior_transform(np.full(ndim, 0.84)), dtype=float)
-                scale = 0.5 * np.abs(hi - lo)
-                fallback = np.maximum(np.abs(arr), 1.0)
-                scale = np.where(np.isfinite(scale) & (scale > 0), scale, fallback)
-                lp_c = float(model.log_prob(arr))
-                if not lp_c > -math.inf:
-                    raise ValueError(f"{_OWNER}: the ball centre start is outside the prior or "
-                                     f"has log_prob = {lp_c}: {dict(zip(names, arr.tolist()))}")
-
-                def draw(k):
-                    return arr + self.init_scale * scale * rng.standard_normal((k, ndim))
-        if explicit is not None:
-            p = explicit.copy()
-            out = list(mapper(f, list(p)))
-            lp = np.array([o[0] for o in out], dtype=float)
-            ll = np.array([o[1] for o in out], dtype=float)
-            self._ncall_init = nwalkers
-            bad = np.flatnonzero(~np.isfinite(lp))
-            if bad.size:
-                raise ValueError(f"{_OWNER}: {bad.size} initial positions have log_prob = -inf "
-                                 f"(outside the prior or impossible), walkers "
-                                 f"{bad.tolist()[:10]}, e.g. "
-                                 f"{dict(zip(names, p[bad[0]].tolist()))}")
-        else:
-            p = np.empty((nwalkers, ndim))
-            lp = np.full(nwalkers, -np.inf)
-            ll = np.full(nwalkers, -np.inf)
-            todo = np.arange(nwalkers)
-            ncall = 0
-            for _ in range(100):
-                p[todo] = draw(todo.size)
-                out = list(mapper(f, list(p[todo])))
-                ncall += todo.size
-                lp[todo] = [o[0] for o in out]
-                ll[todo] = [o[1] for o in out]
-                todo = np.flatnonzero(~np.isfinite(lp))
-                if todo.size == 0:
-                    break
-            else:
-                raise ValueError(f"{_OWNER}: could not find finite log_prob for {todo.size} of "
-                                 f"{nwalkers} walkers in 100 draws "
-                                 f"({'prior' if _is_prior_start(s) else 'ball'})"
-                                 f"; give start= positions inside the posterior's support")
-            self._ncall_init = ncall
-        if not np.all(np.isfinite(p)):
-            raise ValueError(f"{_OWNER}: non-finite initial positions (check prior_transform)")
-        from emcee.ensemble import walkers_independent
-        if not walkers_independent(p):
-            raise ValueError(f"{_OWNER}: the {nwalkers} initial positions are not linearly "
-                             f"independent (a too small ball or identical walkers); increase "
-                             f"init_scale (now {self.init_scale}) or spread start")
-        return p, lp, ll
-
-
-class _Store:
-    """The chain, log_prob and log_likelihood arrays of a run, grown by doubling up to the step
-    limit (a large limit costs no memory until the chain is long)."""
-
-    def __init__(self, nsteps, nwalkers, ndim):
-        self.nsteps, self.nwalkers, self.ndim = nsteps, nwalkers, ndim
-        self.size = 0
-        self.chain = np.empty((0, nwalkers, ndim))
-        self.lps = np.empty((0, nwalkers))
-        self.lls = np.empty((0, nwalkers))
-        self.ensure(min(nsteps, 1024))
-
-    def ensure(self, n):
-        if n <= self.size:
-            return
-        size = min(self.nsteps, max(n, 2 * self.size, 1024))
-        for name in ("chain", "lps", "lls"):
-            old = getattr(self, name)
-            new = np.empty((size,) + old.shape[1:])
-            new[:self.size] = old[:self.size]
-            setattr(self, name, new)
-        self.size = size
-
-
-def _due(it, last, every, growth):
-    """Whether step ``it`` is a multiple of ``every`` at least ``every`` steps and a fraction
-    ``growth`` of the chain after the ``last`` one (a schedule that depends on the step only)."""
-    if it % every:
-        return False
-    if last is None or last <= 0:
-        return True
-    return it - last >= every and it >= last * (1.0 + growth)
 
 
 def _vectorized(model, pool):
@@ -591,73 +444,6 @@ def _vectorized(model, pool):
     if pool is not None or not getattr(model, "batched", False):
         return False
     return callable(getattr(model, "log_prob_batch", None))
-
-
-class _Checks:
-    """The convergence checks of a ``converge`` run, at every ``check_every`` steps: a pure
-    function of the chain, so a resumed run replays them to the same decisions."""
-
-    def __init__(self, sampler):
-        self.s = sampler
-        self.history = []       # [{"step", "tau_max", "n_tau", "stable"}]
-        self.prev = None
-        self.last = None        # the step of the last check
-
-    def _tau(self, chain, it):
-        b = self.s._burn_at(it)
-        return _tau(chain[b:it])
-
-    def due(self, it):
-        """Whether a check is due at step ``it``: a multiple of ``check_every``, and the chain
-        grew by at least CHECK_GROWTH since the last check (each check then costs a bounded
-        fraction of the run)."""
-        return _due(it, self.last, self.s.check_every, CHECK_GROWTH)
-
-    def check(self, chain, it):
-        self.last = it
-        tau = self._tau(chain, it)
-        b = self.s._burn_at(it)
-        n_tau = (it - b) / float(np.max(tau))
-        stable = self.prev is not None and \
-            float(np.max(np.abs(tau - self.prev) / tau)) < self.s.tau_rtol
-        self.prev = tau
-        self.history.append({"step": int(it), "tau_max": float(np.max(tau)),
-                             "n_tau": float(n_tau), "stable": bool(stable)})
-        return bool(stable and n_tau >= self.s.tau_factor)
-
-    def replay(self, chain, it0):
-        done = False
-        for it in range(self.s.check_every, it0 + 1, self.s.check_every):
-            if not self.due(it):
-                continue
-            done = self.check(chain, it)
-            if done:
-                break
-        return done
-
-    def previous_tau(self, chain, n):
-        """tau at the check before ``n`` steps (None when there is none)."""
-        done = [h["step"] for h in self.history if h["step"] < n]
-        k = done[-1] if done else (n - 1) // self.s.check_every * self.s.check_every
-        if k <= 0:
-            k = n // 2
-        if k < 4:
-            return None
-        return self._tau(chain, k)
-
-    def postfix(self):
-        if not self.history:
-            return ""
-        h = self.history[-1]
-        return f"tau {h['tau_max']:.0f}, {h['n_tau']:.0f}/{self.s.tau_factor:g} tau"
-
-
-def _tau(chain):
-    """tau (steps) of a chain for the convergence checks and the verdict: the chain thinned
-    to at most TAU_ROWS steps (:func:`curling.convergence.integrated_time`)."""
-    if chain.shape[0] < 2:
-        return np.full(chain.shape[2], np.inf)
-    return np.maximum(integrated_time(chain, max_rows=TAU_ROWS), 1.0)
 
 
 def _auto_allowed(name, kind, low, high):
@@ -671,56 +457,6 @@ def _auto_allowed(name, kind, low, high):
                 high[t] - low[t] <= 180.0)
 
 
-def _is_prior_start(s):
-    return s is None or isinstance(s, str)
-
-
 def _mt_seed(seed):
     """A 32-bit seed for emcee's RandomState from any non-negative int seed."""
     return int(np.random.SeedSequence(seed).generate_state(1)[0])
-
-
-def _make_moves(moves):
-    """emcee's moves of a ``moves`` option (a name of MOVES: new move objects per run)."""
-    if not isinstance(moves, str):
-        return moves
-    from emcee.moves import StretchMove
-
-    from . import moves as cm
-    return {"stretch": lambda: None,
-            "de": lambda: [(cm.DEMove(), 0.8), (cm.DESnookerMove(), 0.2)],
-            "stretch-de": lambda: [(StretchMove(), 0.5), (cm.DEMove(), 0.5)]}[moves]()
-
-
-def _moves_description(moves):
-    if isinstance(moves, str):
-        # the mix's content, so that a checkpoint of another mix of the same name is refused
-        return moves if moves == "stretch" else f"{moves}: {MOVES[moves]}"
-    if moves is None:
-        return "StretchMove(a=2.0)"
-    if isinstance(moves, (int, float)):
-        return float(moves)             # the weight of a (move, weight) pair
-    if isinstance(moves, (list, tuple)):
-        return [_moves_description(m) for m in moves]
-    d = {k: v for k, v in sorted(vars(moves).items()) if isinstance(v, (int, float, str, bool))}
-    return f"{type(moves).__module__}.{type(moves).__name__}({d})"
-
-
-def _check_resume(chk, fp, settings, path):
-    if chk["fingerprint"] != fp:
-        raise ValueError(f"{_OWNER}: the checkpoint {path} belongs to another model (fingerprint "
-                         f"{chk['fingerprint']!r}, this model {fp!r}); delete it, choose another "
-                         f"checkpoint file, or pass resume=False to overwrite it")
-    old = chk["settings"]
-    keys = list(settings) + [k for k in old if k not in settings]
-    diff = {k: (old.get(k), settings.get(k)) for k in keys
-            if _norm(old.get(k)) != _norm(settings.get(k))}
-    if diff:
-        txt = "; ".join(f"{k}: checkpoint {a!r}, now {b!r}" for k, (a, b) in diff.items())
-        raise ValueError(f"{_OWNER}: the checkpoint {path} was written with other settings "
-                         f"({txt}); use the same settings to resume, or resume=False to start "
-                         f"afresh (nsteps, burn, thin, progress and pool may change)")
-
-
-def _norm(v):
-    return json.loads(json.dumps(v))
