@@ -24,7 +24,7 @@ CARTESIAN_MODULI = ("e", "gamma")
 _LN_DPHI = math.log(math.pi / 90.0)     # d(2 theta [rad]) / d(theta [deg])
 
 
-def default_reparam(names, ellipticity=True):
+def default_reparam(names, ellipticity=False):
     r"""The default sampler-space transforms of the free parameters ``names``.
 
     Every free truncation radius (``"<component>.r_cut"``) is sampled as ``1 / r_cut``. The
@@ -37,17 +37,18 @@ def default_reparam(names, ellipticity=True):
     the ensemble moves, which are invariant under linear maps, follow it (docs/sampling.md).
 
     With ``ellipticity`` every component whose ellipticity ``<c>.e`` and angle ``<c>.theta`` are
-    both free samples them as the Cartesian pair ``(e cos 2 theta, e sin 2 theta)`` (kind
-    ``"cartesian"`` on ``<c>.e``): a lens's ellipticity is a spin-2 quantity, whose posterior is
-    compact in these components but curved in ``(e, theta)`` (an arc of the angle, and a
-    banana when ``e`` is small; docs/sampling.md).
+    both free is also sampled as the Cartesian pair ``(e cos 2 theta, e sin 2 theta)`` (kind
+    ``"cartesian"`` on ``<c>.e``). It is off by default: with the paper's priors (uniform in
+    ``e`` and ``theta``) the density in the pair has a ``1 / e`` cusp at ``e = 0``, and neither
+    on the MACS1206-like image-plane fit (``e`` ~ 0.84, ``theta`` known to 0.4 deg: no banana)
+    nor on a round lens did it shorten tau (docs/sampling.md).
 
     Parameters
     ----------
     names : sequence of str
         The free parameter names.
     ellipticity : bool
-        Include the Cartesian ellipticities (default True).
+        Include the Cartesian ellipticities (default False).
 
     Returns
     -------

@@ -40,6 +40,10 @@ Z_S = 10.0                                 # source redshift of the magnificatio
 RADII = (5.0, 10.0, 20.0, 40.0, 60.0)      # arcsec, the mass-profile table
 PROFILE_RADII = np.unique(np.r_[RADII, np.arange(2.0, 61.0, 2.0)])   # arcsec, its figure
 QUICK = {"nwalkers": 20, "nsteps": 60, "burn": 20}
+#: the moves of the point fits, with the paper's walkers, steps and burn-in: differential
+#: evolution with snooker moves in 1 / r_cut (curling.samplers.emcee, docs/sampling.md); the
+#: paper's own runs used emcee's stretch move
+POINT_MOVES = {"moves": "de", "reparam": "auto"}
 QUICK_SEARCH = {"ndraw": 300, "maxiter": 20, "popsize": 5, "local_maxiter": 300,
                 "target_maxiter": 100}
 
@@ -162,6 +166,8 @@ def fit_numbers(run, cluster, likelihood, res, meta, grid, mu_fid, draws):
     return {
         "likelihood": likelihood,
         "setting": {k: st.get(k) for k in ("nwalkers", "nsteps", "burn")},
+        "moves": st.get("moves"),
+        "reparam": st.get("reparam"),
         "wall_s": meta["seconds"],
         "search_s": (meta.get("search") or {}).get("seconds"),
         "search_ncall": (meta.get("search") or {}).get("ncall"),
@@ -218,7 +224,7 @@ def main(argv=None):
     args = parse(argv)
     os.makedirs(args.out, exist_ok=True)
     warnings.simplefilter("ignore")        # unconverged chains are reported in the summary
-    point_opts = dict(QUICK if args.quick else paper.EMCEE_SETTING)
+    point_opts = {**(QUICK if args.quick else paper.EMCEE_SETTING), **POINT_MOVES}
     search_opts = dict(QUICK_SEARCH) if args.quick else None
     grid = Grid(72.0, 0.18)
     summary = {"reference": paper.REFERENCE, "paper": paper.as_dict(), "quick": args.quick,

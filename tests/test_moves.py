@@ -240,9 +240,9 @@ def test_cartesian_ellipticity_maps_and_jacobian():
             jac[:, j] = (r.to_params(row + dy) - r.to_params(row - dy)) / (2 * dy[j])
         assert r.log_jacobian(row) == pytest.approx(math.log(abs(np.linalg.det(jac))), abs=1e-5)
     assert r.log_jacobian(np.array([0.5, 0.0, 0.0, 0.0])) == -math.inf      # e = 0: no angle
-    assert default_reparam(["h.x", "h.e", "h.theta", "g.e", "s.gamma", "s.theta"]) == \
-        {"h.e": "cartesian"}
-    assert default_reparam(["h.e", "h.theta"], ellipticity=False) == {}
+    assert default_reparam(["h.x", "h.e", "h.theta", "g.e", "s.gamma", "s.theta"],
+                           ellipticity=True) == {"h.e": "cartesian"}
+    assert default_reparam(["h.e", "h.theta"]) == {}
     with pytest.raises(ValueError, match="at most 180 deg"):
         Reparametrisation(("h.e", "h.theta"), {"h.e": "cartesian"}, lower=[0, -100],
                           upper=[0.9, 100])
@@ -288,7 +288,8 @@ class FlatEllipticity(BatchedGauss2D):
 def test_cartesian_ellipticity_chain_samples_the_posterior(tmp_path):
     m = FlatEllipticity()
     kw = dict(nwalkers=32, nsteps=4000, burn=400, seed=3, start=np.array([0.45, 15.0]),
-              init_scale=0.3, moves="de", reparam="auto")
+              init_scale=0.3, moves="de", reparam={"h.e": "cartesian"})
+    assert run(m, **{**kw, "nsteps": 20, "burn": 5, "reparam": "auto"}).settings["reparam"] is None
     res = run(m, **kw)
     assert res.settings["reparam"] == {"h.e": "cartesian"}
     for j, (mean, var) in enumerate([(0.45, 0.81 / 12), (15.0, 8100.0 / 12)]):
