@@ -100,9 +100,12 @@ class EmceeSampler(Sampler):
         (default) the parameters themselves; ``"auto"`` the transforms of
         :func:`curling.parameters.default_reparam` (``1 / r_cut`` for every free truncation
         radius whose prior's lower bound is > 0; the short setting's); a dict
-        ``{name: "log" | "inverse"}`` (each needs a prior with a positive lower bound). The sampled density
-        carries the transform's Jacobian, so the posterior is unchanged; the chain, the samples
-        and the checkpoint's chain are in the parameters.
+        ``{name: "log" | "inverse" | "cartesian"}`` (``"log"`` and ``"inverse"`` need a prior
+        with a positive lower bound; ``"cartesian"`` on ``<c>.e`` samples it with ``<c>.theta``
+        as ``(e cos 2 theta, e sin 2 theta)``, the angle's prior spanning at most 180 deg). The
+        sampled density carries the transform's Jacobian, so the posterior is unchanged; the
+        chain, the samples and the checkpoint's chain are in the parameters, and the checkpoint
+        records the transforms (a checkpoint of another space is refused).
     pool : object with ``map``, optional
         ``curling.parallel.pool(n, model)``, ``mpi_pool(model)`` (the model is sent once), or
         any pool (``multiprocessing.Pool``, schwimmbad, ``MPIPoolExecutor``).
@@ -167,7 +170,7 @@ class EmceeSampler(Sampler):
         if not (reparam is None or (isinstance(reparam, str) and reparam == "auto") or
                 isinstance(reparam, dict)):
             raise TypeError(f"{_OWNER}: reparam must be None, 'auto' or a dict {{name: 'log' | "
-                            f"'inverse'}}, got {reparam!r}")
+                            f"'inverse' | 'cartesian'}}, got {reparam!r}")
         self.reparam = reparam
         self.pool = pool
         self.checkpoint = None if checkpoint is None else os.fspath(checkpoint)
